@@ -1,0 +1,1 @@
+"""Link transports: one short module per protocol."""
