@@ -164,19 +164,27 @@ class Plant:
         for _ in range(n_steps):
             if has_faults:
                 self._apply_stuck_faults()
+            # Actuators move over the step; the dynamics see the mean of the start and end values
+            # (trapezoidal hold), which keeps the scheme second order where a zero-order hold is first.
+            thrust0, torque0 = self.propeller.thrust_torque()
+            rudder0, elevator0 = self.rudder.angle_rad, self.elevator.angle_rad
             self.propeller.step(dt)
             self.rudder.step(dt)
             self.elevator.step(dt)
-            thrust, torque = self.propeller.thrust_torque()
-            x = rk4_step(rhs, x, dt, thrust, torque, self.rudder.angle_rad, self.elevator.angle_rad,
+            thrust1, torque1 = self.propeller.thrust_torque()
+            x = rk4_step(rhs, x, dt, 0.5 * (thrust0 + thrust1), 0.5 * (torque0 + torque1),
+                         0.5 * (rudder0 + self.rudder.angle_rad), 0.5 * (elevator0 + self.elevator.angle_rad),
                          self._current.velocity_ned())
             self._current.advance(dt)
             self._steps += 1
+            if not abs(x[10]) < _MAX_PITCH_RAD:  # also catches NaN, which spreads into pitch at once
+                self._x = x
+                raise PlantDiverged(
+                    f"pitch {math.degrees(x[10]):.1f} deg at t = {self.time_s:.2f} s: outside the Euler-angle model"
+                )
         self._x = x
         if not all(math.isfinite(v) for v in x):
             raise PlantDiverged(f"plant state became non-finite at t = {self.time_s:.2f} s")
-        if abs(x[10]) >= _MAX_PITCH_RAD:
-            raise PlantDiverged(f"pitch {math.degrees(x[10]):.1f} deg at t = {self.time_s:.2f} s: outside the Euler-angle model")
 
     @property
     def state(self) -> PlantState:

@@ -81,17 +81,17 @@ class SensorSuite:
         self._frozen.clear()
         self._next_fix_s = 0.0
 
-    def _noisy(self, values: tuple[float, ...], variance: float) -> tuple[float, ...]:
-        if variance == 0.0:
-            return values
-        noise = self._rng.standard_normal(len(values)) * math.sqrt(variance)
-        return tuple(v + float(n) for v, n in zip(values, noise))
-
-    def _reading(self, sensor: str, t: float, values: tuple[float, ...], variance: float) -> tuple[float, ...] | None:
-        # Noise is drawn even in a fault so that a fault does not shift the random stream of the
-        # other sensors: the same seed gives the same noise with and without faults.
-        reading = self._noisy(values, variance)
+    def _reading(
+        self, sensor: str, t: float, values: tuple[float, ...], variance: float, noise: list[float]
+    ) -> tuple[float, ...] | None:
+        if variance:
+            sigma = math.sqrt(variance)
+            reading = tuple(v + sigma * n for v, n in zip(values, noise))
+        else:
+            reading = values
         faults = self._faults
+        if not faults.faults:
+            return reading
         if faults.find("dropout", sensor, t):
             return None
         if faults.find("nan", sensor, t):
@@ -106,15 +106,18 @@ class SensorSuite:
         cfg, t = self.config, truth.time_s
         x, y, z, phi, theta, psi = truth.eta
         u, v, w, p, q, r = truth.nu
-        depth = self._reading("depth", t, (z,), cfg.depth_var)
-        att = self._reading("attitude", t, (phi, theta, psi), cfg.attitude_var)
-        rates = self._reading("rates", t, (p, q, r), cfg.rates_var)
-        dvl = self._reading("dvl", t, (u, v, w), cfg.dvl_var)
+        # One draw for every sensor, taken even when a sensor is faulted or no fix is due, so the
+        # random stream (and so every other reading) is the same with and without faults.
+        noise = self._rng.standard_normal(12).tolist()
+        depth = self._reading("depth", t, (z,), cfg.depth_var, noise[0:1])
+        att = self._reading("attitude", t, (phi, theta, psi), cfg.attitude_var, noise[1:4])
+        rates = self._reading("rates", t, (p, q, r), cfg.rates_var, noise[4:7])
+        dvl = self._reading("dvl", t, (u, v, w), cfg.dvl_var, noise[7:10])
         fix = None
         if t + 1e-9 >= self._next_fix_s:
-            fix = self._reading("position", t, (x, y), cfg.position_var)
+            fix = self._reading("position", t, (x, y), cfg.position_var, noise[10:12])
             self._next_fix_s = t + cfg.position_period_s
-        act = self._reading("actuators", t, truth.actuators, 0.0)
+        act = self._reading("actuators", t, truth.actuators, 0.0, [])
         return Telemetry(
             time_s=t,
             depth_m=depth[0] if depth else None,
