@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import click
 
+from hil.commands.dive import dive_command
 from hil.commands.sim_run import sim_command
+from hil.commands.sil import sil_command
 
 
 @click.group()
@@ -14,3 +16,9 @@ def main() -> None:
 
 
 main.add_command(sim_command)
+main.add_command(dive_command)
+main.add_command(sil_command)
+
+
+if __name__ == "__main__":
+    main()

@@ -9,6 +9,7 @@ written ``KIND:TARGET[=VALUE][@START[-END]]``, for example:
 * ``freeze:attitude@5-15``  attitude holds its last reading
 * ``delay:telemetry=0.8@0`` telemetry arrives 0.8 s late
 * ``stuck:rudder@12``       the rudder stays where it was at 12 s (``stuck:rudder=0.1`` forces 0.1 rad)
+* ``offset:depth=500@3``    depth reads 500 m too deep from 3 s (a bias, or an implausible reading)
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ _TARGETS: dict[str, tuple[str, ...]] = {
     "nan": SENSORS,
     "delay": ("telemetry",),
     "stuck": ACTUATORS,
+    "offset": SENSORS,
 }
 _SPEC = re.compile(
     r"^(?P<kind>[a-z]+):(?P<target>[a-z]+)(?:=(?P<value>[-+0-9.eE]+))?"
@@ -39,12 +41,12 @@ class Fault:
     """One fault.
 
     Attributes:
-        kind: ``dropout``, ``freeze``, ``nan``, ``delay`` or ``stuck``.
+        kind: ``dropout``, ``freeze``, ``nan``, ``delay``, ``stuck`` or ``offset``.
         target: a sensor (depth, attitude, rates, dvl, position, actuators), ``telemetry``, or an
             actuator (propeller, rudder, elevator).
         start_s, end_s: active over start_s <= t < end_s of plant time, s.
         value: the delay in s for ``delay``; the forced position for ``stuck`` (rpm or rad; None
-            holds the position at the fault's start).
+            holds the position at the fault's start); the bias added to each reading for ``offset``.
     """
 
     kind: str
@@ -64,6 +66,8 @@ class Fault:
             raise FaultSpecError(f"fault window must satisfy 0 <= start < end, got {self.start_s}..{self.end_s}")
         if self.kind == "delay" and (self.value is None or not math.isfinite(self.value) or self.value <= 0):
             raise FaultSpecError("a delay fault needs a positive delay in seconds, e.g. delay:telemetry=0.5")
+        if self.kind == "offset" and self.value is None:
+            raise FaultSpecError("an offset fault needs a value, e.g. offset:depth=500")
         if self.value is not None and not math.isfinite(self.value):
             raise FaultSpecError(f"fault value must be finite, got {self.value}")
 

@@ -92,6 +92,9 @@ class SensorSuite:
         faults = self._faults
         if not faults.faults:
             return reading
+        bias = faults.find("offset", sensor, t)
+        if bias is not None and bias.value is not None:
+            reading = tuple(v + bias.value for v in reading)
         if faults.find("dropout", sensor, t):
             return None
         if faults.find("nan", sensor, t):
