@@ -5,6 +5,8 @@ from __future__ import annotations
 import click
 
 from hil.commands.dive import dive_command
+from hil.commands.recover import recover_command
+from hil.commands.review import review_command
 from hil.commands.sim_run import sim_command
 from hil.commands.sil import sil_command
 
@@ -17,6 +19,8 @@ def main() -> None:
 
 main.add_command(sim_command)
 main.add_command(dive_command)
+main.add_command(review_command)
+main.add_command(recover_command)
 main.add_command(sil_command)
 
 

@@ -1,4 +1,4 @@
-"""Turn library errors into one clear line and exit status 2 at the CLI boundary."""
+"""Turn library errors into one clear line (``Error: ...``, exit status 1) at the CLI boundary."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ _USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, TimeoutErr
 
 
 def one_line_errors(func: F) -> F:
-    """Decorate a click command so that expected errors print ``Error: ...`` and exit with 2."""
+    """Decorate a click command so that expected errors print ``Error: ...`` and exit with 1."""
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:

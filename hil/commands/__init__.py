@@ -1,0 +1,1 @@
+"""Click commands of the ``hil`` CLI, one module per command."""
