@@ -1,0 +1,7 @@
+"""Errors raised by :mod:`hil.guidance`."""
+
+from __future__ import annotations
+
+
+class GuidanceError(ValueError):
+    """A guidance law was given an impossible geometry or configuration (e.g. no targets)."""

@@ -1,0 +1,160 @@
+"""Scenario files: the shipped values match the paper, and broken files fail with clear errors."""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hil.scenario import ScenarioError, list_scenarios, load_scenario, scenario_from_dict
+
+
+def shipped(name: str) -> str:
+    return (resources.files("hil") / "scenarios" / f"{name}.toml").read_text(encoding="utf-8")
+
+
+def data(name: str) -> dict[str, Any]:
+    return copy.deepcopy(tomllib.loads(shipped(name)))
+
+
+def test_shipped_scenarios() -> None:
+    assert list_scenarios() == ["depth", "depth3", "path", "waypoint"]
+
+
+def test_waypoint_matches_the_paper() -> None:
+    sc = load_scenario("waypoint")
+    assert sc.kind == "waypoint" and sc.control_rate_hz == 5.0 and sc.dt_s == pytest.approx(0.2)
+    assert sc.noise_variance == 0.005 and sc.start.position_variance_m2 == 0.2
+    assert sc.start.eta == pytest.approx((0, 0, 0, 0, 0, math.pi / 4))
+    assert sc.start.nu == pytest.approx((0.5, 0, 0, 0, 0, 0))
+    assert sc.targets("test") == ((30.0, 30.0, 10.0), (90.0, 100.0, 10.0))
+    assert sc.targets("train") == ((40.0, 40.0, 10.0),) and sc.training.duration_s == 12.0
+    assert sc.waypoints is not None and sc.waypoints.desired_surge_m_s == 1.2
+    assert (sc.waypoints.switch_radius_m, sc.waypoints.stop_radius_m) == (3.0, 1.0)
+    assert sc.envelope.max_heading_change_rad == pytest.approx(math.pi)
+    assert sc.policy.state_names == ("e_psi", "e_theta", "e_u") and sc.policy.sparse_gp_limit == 1000
+    assert sc.policy.actions == ("propeller_rpm", "elevator_rad", "rudder_rad")
+
+
+def test_depth_variants_match_the_paper() -> None:
+    sc = load_scenario("depth")
+    assert sc.policy.state_names == ("e_psi", "e_theta", "e_u", "e_z") and sc.policy.sparse_gp_limit == 1500
+    assert sc.targets("train") == ((40.0, 40.0, 5.0),)
+    assert sc.targets("test") == ((30.0, 30.0, 5.0), (90.0, 100.0, 5.0))
+    assert sc.waypoints is not None and sc.waypoints.hold_depth_m == 5.0
+    three = load_scenario("depth3")
+    assert three.targets("test") == ((30.0, 30.0, 5.0), (70.0, 70.0, 3.0), (90.0, 100.0, 5.0))
+
+
+def test_path_matches_the_paper() -> None:
+    sc = load_scenario("path")
+    assert sc.control_rate_hz == 10.0 and sc.noise_variance == 0.001
+    assert sc.start.eta == pytest.approx((60, 3, 1, 0, 0, 3 * math.pi / 4))
+    assert sc.path is not None and sc.los is not None
+    assert sc.path.timed_path().position(0.0) == pytest.approx([60.0, 0.0, 2.0])
+    assert sc.path.duration_s == 100.0 and sc.training.duration_s == 20.0
+    assert (sc.los.gains.delta_y_m, sc.los.gains.k_y, sc.los.max_speed_m_s) == (150.0, 1.0, 2.5)
+    assert sc.policy.state_names == ("e_mu", "e_upsilon", "e_chi") and sc.policy.sparse_gp_limit == 1500
+    assert sc.targets("test") == ()
+
+
+def test_load_by_path_and_a_user_copy(tmp_path: Path) -> None:
+    copy_path = tmp_path / "mine.toml"
+    copy_path.write_text(shipped("waypoint").replace("desired_surge_m_s = 1.2", "desired_surge_m_s = 1.0"))
+    sc = load_scenario(copy_path)
+    assert sc.waypoints is not None and sc.waypoints.desired_surge_m_s == 1.0
+    assert sc.source == str(copy_path)
+    assert load_scenario(str(copy_path)).name == "waypoint"
+
+
+def test_scenario_is_frozen() -> None:
+    sc = load_scenario("waypoint")
+    with pytest.raises(AttributeError):
+        sc.name = "x"  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        sc.controller.loops["speed"] = None  # type: ignore[index]
+
+
+def _set(d: dict, dotted: str, value: Any) -> None:
+    *parents, last = dotted.split(".")
+    for p in parents:
+        d = d[p]
+    if value is _DELETE:
+        del d[last]
+    else:
+        d[last] = value
+
+
+_DELETE = object()
+
+BROKEN = [
+    # (scenario, dotted key, new value, expected fragment of the message)
+    ("waypoint", "guidance.switch_radius", 3.0, r"\[guidance\].*unknown key.*switch_radius"),
+    ("waypoint", "extra", {"a": 1}, r"top level.*unknown key.*extra"),
+    ("waypoint", "guidance.switch_radius_m", "three", r"\[guidance\]\.switch_radius_m: expected a number"),
+    ("waypoint", "guidance.switch_radius_m", True, r"switch_radius_m: expected a number, got bool"),
+    ("waypoint", "guidance.desired_surge_m_s", _DELETE, r"\[guidance\]: missing required key 'desired_surge_m_s'"),
+    ("waypoint", "envelope", _DELETE, r"missing required key 'envelope'"),
+    ("waypoint", "guidance.stop_radius_m", 4.0, r"stop_radius_m: 4.0 exceeds switch_radius_m"),
+    ("waypoint", "guidance.targets_m", [[30.0, 30.0, 10.0], [900.0, 100.0, 10.0]], r"outside the geofence"),
+    ("waypoint", "guidance.targets_m", [[30.0, 30.0]], r"targets_m\[0\]: expected \[x, y, z\]"),
+    ("waypoint", "guidance.targets_m", [], r"at least one target"),
+    ("waypoint", "training.targets_m", [[40.0, 40.0, 25.0]], r"\[training\]\.targets_m.*max_depth_m"),
+    ("waypoint", "training.duration_s", 1000.0, r"duration_s exceeds \[envelope\]\.max_duration_s"),
+    ("waypoint", "start.position_m", [0.0, 0.0], r"\[start\]\.position_m: expected 3 numbers, got 2"),
+    ("waypoint", "start.position_m", [-500.0, 0.0, 0.0], r"\[start\]\.position_m .* outside the geofence"),
+    ("waypoint", "scenario.kind", "hover", r"\[scenario\]\.kind: must be one of waypoint, depth, path"),
+    ("waypoint", "scenario.control_rate_hz", 0.0, r"control_rate_hz: must be > 0"),
+    ("waypoint", "scenario.noise_variance", -0.1, r"noise_variance: must be >= 0"),
+    ("waypoint", "policy.state", ["e_psi", "e_chi", "e_u"], r"unknown name 'e_chi'"),
+    ("waypoint", "policy.cost_weights", [1.0, 1.0], r"cost_weights: expected 3 numbers, got 2"),
+    ("waypoint", "policy.cost_weights", [1.0, -1.0, 1.0], r"weights must be >= 0"),
+    ("waypoint", "policy.action_min", [0.0, 0.5, -0.3], r"elevator_rad: need action_min < action_max"),
+    ("waypoint", "policy.action_max", [3500.0, 0.3, 0.3], r"propeller_rpm limits"),
+    ("waypoint", "policy.actions", ["propeller_rpm", "rudder_rad", "rudder_rad"], r"names repeat"),
+    ("waypoint", "policy.sparse_gp_limit", 1000.5, r"sparse_gp_limit: expected an integer"),
+    ("waypoint", "envelope.geofence_min_m", [200.0, -50.0, -1.0], r"geofence_min_m: must be below"),
+    ("waypoint", "controller.fin_limit_deg", 35.0, r"fin_limit_deg: exceeds the protocol's 30 deg"),
+    ("waypoint", "controller.loops.speed.out_min", 4000.0,
+     r"\[controller\.loops\.speed\]: PID needs out_min < out_max"),
+    ("waypoint", "controller.loops.heading.kp", -1.0, r"\[controller\.loops\.heading\]: PID kp must be"),
+    ("waypoint", "controller.loops.pitch", _DELETE, r"needs loop\(s\) pitch"),
+    ("waypoint", "controller.loops.speed.kq", 1.0, r"\[controller\.loops\.speed\]: unknown key\(s\) kq"),
+    ("waypoint", "controller.actuators.n_uudr_nm_per_rad", 7.51, r"Nuudr and Muuds must be < 0"),
+    ("depth", "controller.loops.depth", _DELETE, r"needs loop\(s\) depth"),
+    ("depth", "guidance.hold_depth_m", 30.0, r"hold_depth_m 30.0 outside"),
+    ("path", "los.delta_y_m", -1.0, r"\[los\]\.delta_y_m: must be > 0"),
+    ("path", "los.steering", "sigmoid", r"steering: must be one of atan, tanh"),
+    ("path", "path.type", "spiral", r"\[path\]\.type: must be one of helix"),
+    ("path", "path.radius_m", _DELETE, r"\[path\]: missing required key 'radius_m'"),
+    ("path", "path.duration_s", 500.0, r"\[path\]\.duration_s exceeds"),
+    ("path", "guidance", {"targets_m": [[1.0, 1.0, 1.0]]}, r"unknown key\(s\) guidance"),
+    ("path", "training.targets_m", [[1.0, 1.0, 1.0]], r"\[training\]: unknown key\(s\) targets_m"),
+]
+
+
+@pytest.mark.parametrize(("name", "key", "value", "message"), BROKEN, ids=[f"{b[0]}:{b[1]}" for b in BROKEN])
+def test_broken_scenarios_raise_clear_errors(name: str, key: str, value: Any, message: str) -> None:
+    d = data(name)
+    _set(d, key, value)
+    with pytest.raises(ScenarioError, match=message) as info:
+        scenario_from_dict(d, source=f"{name}-broken.toml")
+    assert str(info.value).startswith(f"{name}-broken.toml: ")
+
+
+def test_broken_files(tmp_path: Path) -> None:
+    bad_syntax = tmp_path / "bad.toml"
+    bad_syntax.write_text(shipped("waypoint").replace("[guidance]", "[guidance"))
+    with pytest.raises(ScenarioError, match=r"bad\.toml: invalid TOML"):
+        load_scenario(bad_syntax)
+    with pytest.raises(ScenarioError, match="cannot read scenario file"):
+        load_scenario(tmp_path / "missing.toml")
+    with pytest.raises(ScenarioError, match=r"unknown scenario 'wayp'.*shipped: depth, depth3, path, waypoint"):
+        load_scenario("wayp")
+    with pytest.raises(ScenarioError, match="phase"):
+        load_scenario("waypoint").targets("eval")
