@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from hil.commands.campaign import campaign_command, train_command
 from hil.commands.dive import dive_command
 from hil.commands.recover import recover_command
 from hil.commands.review import review_command
@@ -21,6 +22,8 @@ main.add_command(sim_command)
 main.add_command(dive_command)
 main.add_command(review_command)
 main.add_command(recover_command)
+main.add_command(campaign_command)
+main.add_command(train_command)
 main.add_command(sil_command)
 
 

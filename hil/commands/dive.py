@@ -20,7 +20,7 @@ from hil.control.constant import ConstantController
 from hil.episode.session import run_dive
 from hil.episode.states import Outcome
 from hil.navigation.ekf import NavNoise
-from hil.safety.config import load_envelope, tightened_by
+from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
 from hil.scenario import Scenario, load_scenario
 from sim.errors import SimError
 
@@ -34,7 +34,8 @@ def parse_constant(text: str) -> ActuatorCommand:
     return ActuatorCommand(rpm, math.radians(rudder), math.radians(elevator))
 
 
-def build_controller(kind: str, scenario: Scenario | None, command: str | None, policy: Path | None) -> Controller:
+def build_controller(kind: str, scenario: Scenario | None, command: str | None, policy: Path | None,
+                     envelope: EnvelopeConfig) -> Controller:
     """The controller named on the command line."""
     if kind == "constant":
         if command is None:
@@ -45,9 +46,10 @@ def build_controller(kind: str, scenario: Scenario | None, command: str | None, 
     if kind == "policy":
         if policy is None:
             raise click.UsageError("--controller policy needs --policy FILE")
-        from hil.learning.policy_controller import PolicyController
+        from hil.learning.controllers import PolicyController
+        from hil.learning.spec import learning_spec
 
-        return PolicyController.from_file(policy, scenario)
+        return PolicyController.from_file(policy, learning_spec(scenario, envelope), "test")
     from hil.control.factory import make_controller
 
     return make_controller(scenario, kind)
@@ -87,7 +89,7 @@ def dive_command(
     envelope = load_envelope(envelope_file)
     if scenario is not None:
         envelope = tightened_by(envelope, scenario.envelope)
-    controller = build_controller(controller_kind, scenario, command, policy_file)
+    controller = build_controller(controller_kind, scenario, command, policy_file, envelope)
     rate_hz = rate if rate is not None else (scenario.control_rate_hz if scenario else 10.0)
     if duration is None:
         duration = scenario.envelope.max_duration_s if scenario else 60.0

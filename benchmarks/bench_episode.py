@@ -1,0 +1,84 @@
+"""Episode loop jitter at 10 Hz over MAVLink on loopback, and the CPU cost of logging (prints figures).
+
+Starts the SIL plant as a vehicle in its own process (``hil sil --mavlink udpin:...``), connects the
+episode manager over ``mavlink:udpout:...`` and flies a real-time dive with a constant command,
+once with the MCAP log and once without. Run:
+
+    python benchmarks/bench_episode.py [--seconds 30]
+
+Target (issue 4): p99 jitter under 2 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from firmware_iface.messages import ActuatorCommand
+from firmware_iface.registry import open_link
+from hil.control.constant import ConstantController
+from hil.episode.session import run_dive
+from hil.safety.config import load_envelope
+
+
+def free_udp_port() -> int:
+    """A free UDP port on 127.0.0.1."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+async def one_dive(port: int, seconds: float, log_path: Path | None) -> tuple[dict, float, float]:
+    """Fly one real-time dive; returns (results, process CPU s, wall s)."""
+    link = open_link(f"mavlink:udpout:127.0.0.1:{port}")
+    env = load_envelope().with_limits(max_duration_s=seconds + 30)
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    try:
+        result = await run_dive(link, ConstantController(ActuatorCommand(1200.0, 0.0, 0.0)), env, rate_hz=10.0,
+                                duration_s=seconds, log_path=log_path, metadata={"benchmark": "jitter"})
+    finally:
+        await link.close()
+    return ({"outcome": result.outcome.value, "reason": result.reason, "ticks": result.ticks,
+             "late": result.late_ticks, "p50": result.jitter_p50_s, "p99": result.jitter_p99_s},
+            time.process_time() - cpu0, time.perf_counter() - wall0)
+
+
+def main() -> None:
+    """Run both dives and print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=30.0, help="length of each dive, s")
+    args = parser.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, log in (("with MCAP log", Path(tmp) / "dive.mcap"), ("without log", None)):
+            port = free_udp_port()
+            vehicle = subprocess.Popen([sys.executable, "-m", "hil.cli", "sil", "--mavlink", f"udpin:127.0.0.1:{port}",
+                                        "--depth", "3", "--duration", str(args.seconds + 40)],
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            try:
+                time.sleep(1.5)
+                res, cpu, wall = asyncio.run(one_dive(port, args.seconds, log))
+            finally:
+                vehicle.terminate()
+                vehicle.wait(10)
+            rows.append((label, res, cpu, wall))
+    print(f"episode loop at 10 Hz over MAVLink (udpout -> udpin on 127.0.0.1), {args.seconds:g} s real-time dives")
+    print(f"{'':>15} {'ticks':>6} {'late':>5} {'p50 ms':>8} {'p99 ms':>8} {'CPU s':>7} {'CPU %':>6}  outcome")
+    for label, res, cpu, wall in rows:
+        print(f"{label:>15} {res['ticks']:>6} {res['late']:>5} {1e3 * res['p50']:>8.3f} {1e3 * res['p99']:>8.3f} "
+              f"{cpu:>7.2f} {100 * cpu / wall:>5.1f}%  {res['outcome']}: {res['reason']}")
+    (_, r_log, cpu_log, _), (_, r_no, cpu_no, _) = rows
+    per_tick = (cpu_log - cpu_no) / max(r_log["ticks"], 1)
+    print(f"CPU cost of logging: {1e6 * per_tick:.0f} us per tick ({100 * per_tick / 0.1:.2f} % of the 100 ms period); "
+          f"operator process CPU with/without log: {cpu_log / max(cpu_no, 1e-9):.2f}x")
+    print("target: p99 jitter < 2 ms")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,202 @@
+"""``hil campaign`` and ``hil train``: PILCO learning through the episode manager, resumable."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+from rich.console import Console
+from rich.table import Table
+
+from firmware_iface.link import Link
+from firmware_iface.registry import split_url
+from hil.commands.compose import make_link
+from hil.commands.errors import one_line_errors
+from hil.control.base import Controller
+from hil.episode.session import run_dive
+from hil.episode.states import EpisodeResult
+from hil.learning.campaign import Campaign, CampaignHooks
+from hil.learning.plots import write_campaign_plots
+from hil.learning.runstate import RunState
+from hil.learning.spec import learning_spec
+from hil.navigation.ekf import NavNoise
+from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
+from hil.scenario import Scenario, load_scenario
+
+COLUMNS = {"index": "#", "controller": "ctrl", "cost": "cost", "predicted_cost": "pred", "breach_probability": "p_brch",
+           "metric": "metric", "reached_all_targets": "all_tgt", "test_aborted": "test_abrt", "aborted": "abrt",
+           "envelope_events": "events", "train_seconds": "train_s"}
+
+
+class SilFlyer:
+    """Each dive on a fresh embedded SIL plant, its start state drawn from the dive's seed."""
+
+    field = False
+
+    def __init__(self, url: str, scenario: Scenario, envelope: EnvelopeConfig) -> None:
+        self.url, self.scenario, self.envelope = url, scenario, envelope
+
+    async def fly(self, controller: Controller, *, duration_s: float, log_path: Path, seed: int,
+                  metadata: dict[str, Any]) -> EpisodeResult:
+        """One virtual-time dive."""
+        link = make_link(self.url, scenario=self.scenario, seed=seed)
+        try:
+            return await run_dive(link, controller, self.envelope, rate_hz=self.scenario.control_rate_hz,
+                                  duration_s=duration_s, log_path=log_path, metadata=metadata,
+                                  nav_noise=NavNoise.uniform(max(self.scenario.noise_variance, 1e-4)))
+        finally:
+            await link.close()
+
+    async def watch_health(self, stop: asyncio.Event, log_path: Path) -> None:
+        """Nothing to watch: the embedded plant only exists during a dive."""
+        await stop.wait()
+
+
+class FieldFlyer(SilFlyer):
+    """A real vehicle (or an external SIL process) on one link kept open for the whole campaign."""
+
+    field = True
+
+    def __init__(self, url: str, scenario: Scenario, envelope: EnvelopeConfig) -> None:
+        super().__init__(url, scenario, envelope)
+        self.link: Link = make_link(url)
+
+    async def fly(self, controller: Controller, *, duration_s: float, log_path: Path, seed: int,
+                  metadata: dict[str, Any]) -> EpisodeResult:
+        """One real-time dive over the open link."""
+        return await run_dive(self.link, controller, self.envelope, rate_hz=self.scenario.control_rate_hz,
+                              duration_s=duration_s, log_path=log_path, metadata=metadata,
+                              nav_noise=NavNoise.uniform(max(self.scenario.noise_variance, 1e-4)))
+
+    async def watch_health(self, stop: asyncio.Event, log_path: Path) -> None:
+        """Log heartbeat age, rates and drops once a second while the vehicle sits disarmed."""
+        with log_path.open("a") as fh:
+            while not stop.is_set():
+                h = self.link.health()
+                fh.write(json.dumps({"wall_time": time.time(), "connected": h.connected, "heartbeat_age_s": h.heartbeat_age_s,
+                                     "rx_rates_hz": h.rx_rates_hz, "dropped": h.dropped, "last_error": h.last_error,
+                                     "armed": bool(self.link.status and self.link.status.armed)}) + "\n")
+                fh.flush()
+                try:
+                    await asyncio.wait_for(stop.wait(), 1.0)
+                except TimeoutError:
+                    pass
+
+
+def _table(rows: list[dict[str, Any]], metric: str) -> Table:
+    table = Table(title=f"episodes (metric: {metric})")
+    for col, header in COLUMNS.items():
+        table.add_column(header, justify="right")
+    for row in rows:
+        cells = []
+        for col in COLUMNS:
+            value = row.get(metric if col == "metric" else col)
+            cells.append("" if value is None else f"{value:.3g}" if isinstance(value, float) else str(value))
+        table.add_row(*cells)
+    return table
+
+
+def comparison_table(summary: dict[str, Any]) -> Table:
+    """PILCO vs PID vs the paper, on the task metric."""
+    metric, paper = summary["metric"], summary.get("paper") or {}
+    best, pid = summary.get("pilco_best") or {}, summary.get("pid") or {}
+    t = Table(title=f"{summary['scenario']}: {metric}")
+    for col in ("", "ours", "paper"):
+        t.add_column(col, justify="right")
+    t.add_row("PID", _fmt(pid.get(metric)), _fmt(paper.get("pid")))
+    t.add_row("PILCO (best tested policy)", _fmt(best.get(metric)), _fmt(paper.get("pilco")))
+    t.add_row("first successful episode", _fmt(summary.get("first_success_episode")), _fmt(paper.get("episodes")))
+    return t
+
+
+def _fmt(v: Any) -> str:
+    return "-" if v is None else f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, EnvelopeConfig]:
+    scenario = load_scenario(scenario_name)
+    return scenario, tightened_by(load_envelope(envelope_file), scenario.envelope)
+
+
+@click.command("campaign")
+@click.argument("scenario_name", metavar="SCENARIO")
+@click.option("--run-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Run directory (resumed if it holds this campaign). Default: runs/SCENARIO-sSEED.")
+@click.option("--link", "url", default="sil:", show_default=True, help="sil: (embedded plant) or a vehicle URL.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--episodes", "max_episodes", type=int, default=10, show_default=True, help="Learning dives in all (random + policy).")
+@click.option("--random-episodes", "n_random", type=int, default=2, show_default=True)
+@click.option("--stop-on-success/--all-episodes", default=False, show_default=True)
+@click.option("--breach-threshold", type=float, default=0.05, show_default=True,
+              help="Predicted breach probability above which a policy is penalised, then refused.")
+@click.option("--policy-iterations", "policy_maxiter", type=int, default=60, show_default=True, help="L-BFGS-B iterations per training.")
+@click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@click.option("--yes", is_flag=True, help="Do not ask before each dive (SIL, CI).")
+@one_line_errors
+def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: int, max_episodes: int, n_random: int,
+                     stop_on_success: bool, breach_threshold: float, policy_maxiter: int, envelope_file: Path | None,
+                     yes: bool) -> None:
+    """Learn SCENARIO's controller with PILCO: explore, then train and dive, side by side with PID."""
+    scenario, envelope = _setup(scenario_name, envelope_file)
+    spec = learning_spec(scenario, envelope)
+    run_dir = run_dir or Path("runs") / f"{scenario.name}-s{seed}"
+    settings = {"scenario": scenario.name, "seed": seed, "link": url, "max_episodes": max_episodes, "n_random": n_random,
+                "stop_on_success": stop_on_success, "breach_threshold": breach_threshold, "policy_maxiter": policy_maxiter,
+                "yes": yes}
+    state = RunState.open(run_dir, settings)
+    flyer = SilFlyer(url, scenario, envelope) if split_url(url)[0] == "sil" else FieldFlyer(url, scenario, envelope)
+    console = Console()
+    metric = None
+
+    def on_episode(row: dict[str, Any]) -> None:
+        console.print(_table([row], metric or "metric"))
+
+    hooks = CampaignHooks(on_episode=on_episode, on_stage=lambda text: console.log(text),
+                          confirm=lambda prompt: click.confirm(prompt, default=False))
+    campaign = Campaign(state, spec, flyer, hooks, envelope_pitch_rad=envelope.max_pitch_rad,
+                        envelope_depth_m=envelope.hard_max_depth_m)
+    metric = campaign.metric
+    if state.episodes:
+        console.log(f"resuming {run_dir}: {len(state.episodes)} episodes, {len(state.trainings)} trainings done")
+    summary = asyncio.run(campaign.run())
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
+    plots = write_campaign_plots(run_dir, summary)
+    console.print(_table(summary["episodes"], campaign.metric))
+    console.print(comparison_table(summary))
+    console.print(f"summary: {run_dir / 'summary.json'}; plots: {', '.join(p.name for p in plots)}")
+
+
+@click.command("train")
+@click.argument("run_dir", type=click.Path(file_okay=False, exists=True, path_type=Path))
+@click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@one_line_errors
+def train_command(run_dir: Path, envelope_file: Path | None) -> None:
+    """Train the next policy of the campaign in RUN_DIR from its dive logs, and report."""
+    doc = json.loads((run_dir / "campaign.json").read_text()) if (run_dir / "campaign.json").exists() else None
+    if doc is None:
+        raise click.ClickException(f"{run_dir} holds no campaign.json")
+    settings = doc["settings"]
+    scenario, envelope = _setup(settings["scenario"], envelope_file)
+    spec = learning_spec(scenario, envelope)
+    state = RunState.open(run_dir, settings)
+
+    class _NoFlyer(SilFlyer):
+        async def fly(self, *a: Any, **k: Any) -> EpisodeResult:  # pragma: no cover - training never flies
+            raise RuntimeError("hil train does not dive")
+
+    campaign = Campaign(state, spec, _NoFlyer(settings["link"], scenario, envelope), CampaignHooks(),
+                        envelope_pitch_rad=envelope.max_pitch_rad, envelope_depth_m=envelope.hard_max_depth_m)
+    report = asyncio.run(campaign.train_next())
+    training = state.trainings[-1]
+    for line in training["episodes_used"]:
+        click.echo(f"  {line}")
+    click.echo(f"policy {training['iteration']}: {training['policy']} (sha256 {training['policy_hash'][:16]})")
+    click.echo(f"  {report.n_transitions} transitions ({report.model_kind} GP), held-out SMSE "
+               + ", ".join(f"{k} {v:.3f}" for k, v in report.held_out_smse.items()))
+    click.echo(f"  predicted cost {report.predicted_cost:.2f} +/- {report.predicted_cost_std:.2f}, "
+               f"breach probability {report.breach_probability:.3f}{' (refused)' if report.refused else ''}")
+    click.echo(f"  fit {report.fit_seconds:.1f} s, optimisation {report.optimise_seconds:.1f} s, total {report.total_seconds:.1f} s")

@@ -1,0 +1,268 @@
+"""A learning campaign: exploration dives, then train -> (confirm) -> dive -> test, resumable.
+
+Everything that touches a vehicle goes through a :class:`Flyer`, which the CLI builds (embedded
+SIL plant or a real link); this module only decides what to fly and keeps the record.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from hil.control.base import Controller
+from hil.control.factory import make_controller
+from hil.episode.states import EpisodeResult
+from hil.learning.controllers import ExploreController, PolicyController
+from hil.learning.dataset import episode_data, run_dataset
+from hil.learning.runstate import RunState
+from hil.learning.spec import LearningSpec, saturating_cost
+from hil.learning.train import BreachLimit, TrainReport, load_params, save_params, train_policy
+from hil.pilco.policy_file import load_policy, save_policy
+from hil.tasks import task_metrics
+
+PAPER = {
+    "waypoint": {"metric": "arrival_time_s", "pid": 240.2, "pilco": 113.8, "episodes": 25},
+    "depth": {"metric": "depth_rmse_m", "pid": None, "pilco": None, "episodes": 20},
+    "depth3": {"metric": "depth_rmse_m", "pid": None, "pilco": None, "episodes": 20},
+    "path": {"metric": "rmse_m", "pid": 1.214, "pilco": 0.89, "episodes": None},
+}
+"""The paper's reported results (NOTES section 3): PID and PILCO task metrics, episodes to a usable policy."""
+
+
+class Flyer(Protocol):
+    """Flies one dive and logs it; built by the CLI for the embedded plant or a real link."""
+
+    field: bool
+    """True for a real vehicle (dives need the operator's confirmation)."""
+
+    async def fly(self, controller: Controller, *, duration_s: float, log_path: Path, seed: int,
+                  metadata: dict[str, Any]) -> EpisodeResult:
+        """Run one episode with ``controller`` for ``duration_s`` s, logging to ``log_path``."""
+        ...
+
+    async def watch_health(self, stop: asyncio.Event, log_path: Path) -> None:
+        """While the vehicle sits disarmed (training), log the link's health until ``stop`` is set."""
+        ...
+
+
+@dataclass
+class CampaignHooks:
+    """What the CLI shows: called with plain dicts so the display can be anything."""
+
+    on_episode: Callable[[dict[str, Any]], None] = lambda row: None
+    on_stage: Callable[[str], None] = lambda text: None
+    confirm: Callable[[str], bool] = lambda prompt: True
+
+
+def metric_name(spec: LearningSpec) -> str:
+    """The task metric of the scenario."""
+    return PAPER.get(spec.scenario.name, {}).get("metric") or (
+        "rmse_m" if spec.scenario.kind == "path" else "depth_rmse_m" if spec.scenario.kind == "depth" else "arrival_time_s")
+
+
+def breach_limits(spec: LearningSpec, max_pitch_rad: float, hard_depth_m: float) -> list[BreachLimit]:
+    """Envelope limits expressed on the learned state (documented approximations).
+
+    Pitch: theta = theta_d - e_theta, with |theta_d| small on these level courses, so a breach is
+    |e_theta| beyond the pitch limit. Depth (depth task): z = z_d - e_z beyond the hard limit.
+    """
+    limits = []
+    names = spec.state_names
+    if "e_theta" in names:
+        limits.append(BreachLimit("pitch", names.index("e_theta"), -max_pitch_rad, max_pitch_rad))
+    if "e_upsilon" in names:
+        limits.append(BreachLimit("pitch", names.index("e_upsilon"), -max_pitch_rad, max_pitch_rad))
+    wp = spec.scenario.waypoints
+    if "e_z" in names and wp is not None and wp.hold_depth_m is not None:
+        limits.append(BreachLimit("depth", names.index("e_z"), wp.hold_depth_m - hard_depth_m, math.inf))
+    return limits
+
+
+def success(spec: LearningSpec, metrics: dict[str, Any], result: EpisodeResult, pid: dict[str, Any] | None) -> bool:
+    """A usable policy: all targets reached (waypoint, depth); for path, a full run no worse than the PID."""
+    if spec.scenario.kind in ("waypoint", "depth"):
+        return bool(metrics.get("reached_all_targets"))
+    rmse, pid_rmse = metrics.get("rmse_m"), (pid or {}).get("rmse_m")
+    return result.abort is None and rmse is not None and pid_rmse is not None and rmse <= pid_rmse
+
+
+class Campaign:
+    """One scenario's campaign in a run directory (resumes from what ``campaign.json`` records)."""
+
+    def __init__(self, state: RunState, spec: LearningSpec, flyer: Flyer, hooks: CampaignHooks, *,
+                 envelope_pitch_rad: float, envelope_depth_m: float) -> None:
+        self.state, self.spec, self.flyer, self.hooks = state, spec, flyer, hooks
+        self.settings = state.settings
+        self.limits = breach_limits(spec, envelope_pitch_rad, envelope_depth_m)
+        self.metric = metric_name(spec)
+
+    # ----- the loop -------------------------------------------------------------------------------
+    async def run(self) -> dict[str, Any]:
+        """Fly and train until ``max_episodes`` learning dives or the first success (``stop_on_success``)."""
+        s = self.settings
+        if self.state.pid is None:
+            await self._pid_baseline()
+        while sum(e["controller"] == "random" for e in self.state.episodes) < s["n_random"]:
+            await self._explore()
+        while len(self.state.episodes) < s["max_episodes"]:
+            if s.get("stop_on_success") and self.first_success() is not None:
+                break
+            await self._iterate()
+        return self.summary()
+
+    async def _pid_baseline(self) -> None:
+        self.hooks.on_stage("PID baseline on the test course")
+        ctrl = make_controller(self.spec.scenario, "pid")
+        path = self.state.path("tests", "pid.mcap")
+        result = await self._fly(ctrl, "test", path, seed=self.settings["seed"] * 1000 + 999, label="pid")
+        metrics = task_metrics(self.spec.scenario, ctrl, result)
+        self.state.pid = {"log": str(path.relative_to(self.state.root)), "aborted": result.abort is not None,
+                          "outcome": result.outcome.value, **metrics}
+        self.state.save()
+
+    async def _explore(self) -> None:
+        index = len(self.state.episodes)
+        self.hooks.on_stage(f"episode {index}: random actuation")
+        ctrl = ExploreController(self.spec, seed=self.settings["seed"] * 1000 + index)
+        path = self.state.path("episodes", f"{index:03d}-random.mcap")
+        result = await self._fly(ctrl, "train", path, seed=self.settings["seed"] * 1000 + index, label="random")
+        self._record(index, "random", path, result, None, None, None)
+
+    async def _iterate(self) -> None:
+        index = len(self.state.episodes)
+        n_train = len(self.state.trainings)
+        if n_train <= sum(e["controller"] == "policy" for e in self.state.episodes):
+            report = await self._train(n_train + 1)
+        else:
+            report = None  # resumed after training, before its dive: fly what was trained
+        training = self.state.trainings[-1]
+        if training["refused"]:
+            self.hooks.on_stage(f"policy {training['iteration']} refused (predicted breach "
+                                f"{training['breach_probability']:.3f}): exploring instead")
+            await self._explore()
+            return
+        policy_path = self.state.root / training["policy"]
+        policy = load_policy(policy_path)
+        policy_hash = training["policy_hash"]
+        if self.flyer.field and not self.settings.get("yes"):
+            prompt = (f"Dive {index} with policy {policy_hash[:12]}: predicted cost {training['predicted_cost']:.2f}, "
+                      f"breach probability {training['breach_probability']:.3f}. Arm and dive?")
+            if not self.hooks.confirm(prompt):
+                raise KeyboardInterrupt("operator declined the dive")
+        self.hooks.on_stage(f"episode {index}: policy {training['iteration']}")
+        path = self.state.path("episodes", f"{index:03d}-policy.mcap")
+        result = await self._fly(PolicyController(self.spec, policy, policy_hash, "train"), "train", path,
+                                 seed=self.settings["seed"] * 1000 + index, label="policy", policy_hash=policy_hash)
+        test_path = self.state.path("tests", f"{index:03d}-policy.mcap")
+        test_ctrl = PolicyController(self.spec, policy, policy_hash, "test")
+        test = await self._fly(test_ctrl, "test", test_path, seed=self.settings["seed"] * 1000 + 500 + index,
+                               label="policy-test", policy_hash=policy_hash)
+        metrics = task_metrics(self.spec.scenario, test_ctrl, test)
+        metrics["success"] = success(self.spec, metrics, test, self.state.pid)
+        metrics["test_log"] = str(test_path.relative_to(self.state.root))
+        metrics["test_aborted"] = test.abort is not None
+        self._record(index, "policy", path, result, training, metrics, report)
+
+    async def train_next(self) -> TrainReport:
+        """Train the next policy from every learning dive in the run (``hil train``)."""
+        return await self._train(len(self.state.trainings) + 1)
+
+    async def _train(self, iteration: int) -> TrainReport:
+        self.hooks.on_stage(f"training policy {iteration}")
+        paths = sorted(self.state.root.glob("episodes/*.mcap"))
+        data, infos = run_dataset(paths, self.spec)
+        starts = np.array([i.states[0] for i in infos if len(i.states)])
+        previous = self.state.root / "policies" / f"params-{iteration - 1:03d}.npz"
+        stop = asyncio.Event()
+        watcher = asyncio.create_task(self.flyer.watch_health(stop, self.state.path("link-health.jsonl")))
+        try:
+            learner, report = await asyncio.to_thread(
+                train_policy, self.spec, data, starts, seed=self.settings["seed"] * 100 + iteration,
+                previous_params=load_params(previous) if previous.exists() else None, limits=self.limits,
+                breach_threshold=self.settings["breach_threshold"], policy_maxiter=self.settings["policy_maxiter"],
+            )  # fmt: skip
+        finally:
+            stop.set()
+            await watcher
+        policy_path = self.state.path("policies", f"policy-{iteration:03d}.json")
+        policy_hash = save_policy(policy_path, learner.numpy_policy({"scenario": self.spec.scenario.name,
+                                                                      "iteration": iteration, "state": list(self.spec.state_names),
+                                                                      "actions": list(self.spec.actions.names)}))
+        save_params(self.state.path("policies", f"params-{iteration:03d}.npz"), learner.params)
+        doc = {"iteration": iteration, "policy": str(policy_path.relative_to(self.state.root)), "policy_hash": policy_hash,
+               "episodes_used": [f"{i.path.name}: {i.note}" for i in infos], **report.as_dict()}
+        self.state.path("reports", f"train-{iteration:03d}.json").write_text(_dumps(doc))
+        self.state.trainings.append(doc)
+        self.state.save()
+        return report
+
+    async def _fly(self, controller: Controller, phase: str, path: Path, *, seed: int, label: str,
+                   policy_hash: str | None = None) -> EpisodeResult:
+        duration = self.spec.scenario.training.duration_s if phase == "train" else self.spec.scenario.envelope.max_duration_s
+        if self.spec.scenario.kind == "path" and phase == "test" and self.spec.scenario.path is not None:
+            duration = self.spec.scenario.path.duration_s
+        meta = {"scenario": self.spec.scenario.name, "controller": label, "phase": phase, "policy_hash": policy_hash,
+                "campaign_seed": self.settings["seed"], "seed": seed}
+        return await self.flyer.fly(controller, duration_s=duration, log_path=path, seed=seed, metadata=meta)
+
+    def _record(self, index: int, kind: str, path: Path, result: EpisodeResult, training: dict[str, Any] | None,
+                metrics: dict[str, Any] | None, report: TrainReport | None) -> None:
+        data = episode_data(path, self.spec)
+        horizon = self.spec.horizon
+        cost = float(np.sum(saturating_cost(data.states[1 : horizon + 1], self.spec))) if len(data.states) > 1 else None
+        row: dict[str, Any] = {
+            "index": index, "controller": kind, "log": str(path.relative_to(self.state.root)),
+            "cost": cost, "ticks": result.ticks, "aborted": result.abort is not None,
+            "abort_limit": result.abort.limit if result.abort else None,
+            "envelope_events": len(result.events), "transitions": data.transitions,
+            "policy_hash": training["policy_hash"] if training else None,
+            "predicted_cost": training["predicted_cost"] if training else None,
+            "breach_probability": training["breach_probability"] if training else None,
+            "train_seconds": training["total_seconds"] if training else None,
+            self.metric: (metrics or {}).get(self.metric),
+        }
+        if self.spec.scenario.kind in ("waypoint", "depth"):
+            row["reached_all_targets"] = (metrics or {}).get("reached_all_targets") if metrics else None
+        if metrics:
+            row.update({k: v for k, v in metrics.items() if k not in row})
+        self.state.episodes.append(row)
+        self.state.save()
+        self.hooks.on_episode(row)
+
+    # ----- results --------------------------------------------------------------------------------
+    def first_success(self) -> int | None:
+        """Index of the first learning dive whose policy passed the test course."""
+        for e in self.state.episodes:
+            if e.get("success"):
+                return int(e["index"])
+        return None
+
+    def summary(self) -> dict[str, Any]:
+        """``summary.json``: scenario, seed, episodes, first_success_episode, pid, paper, best."""
+        policy_rows = [e for e in self.state.episodes if e["controller"] == "policy" and e.get(self.metric) is not None]
+        lower_is_better = True
+        best = min(policy_rows, key=lambda e: e[self.metric]) if policy_rows and lower_is_better else None
+        successes = [e for e in policy_rows if e.get("success")]
+        best_success = min(successes, key=lambda e: e[self.metric]) if successes else None
+        return {
+            "scenario": self.spec.scenario.name,
+            "seed": self.settings["seed"],
+            "metric": self.metric,
+            "episodes": self.state.episodes,
+            "first_success_episode": self.first_success(),
+            "pid": self.state.pid,
+            "pilco_best": best_success or best,
+            "paper": PAPER.get(self.spec.scenario.name),
+        }
+
+
+def _dumps(doc: dict[str, Any]) -> str:
+    import json
+
+    return json.dumps(doc, indent=1, default=lambda v: v.tolist() if hasattr(v, "tolist") else str(v))

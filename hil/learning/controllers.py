@@ -1,0 +1,123 @@
+"""Controllers that fly on learned-policy features: the PILCO policy itself and random exploration.
+
+Both compute the scenario's state features from the guidance law every tick and expose them in
+``internals()`` as ``x.<name>`` (and the normalised actions as ``a.<name>``), so a dive's log holds
+exactly the transitions the dynamics model learns from.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from firmware_iface.messages import ActuatorCommand
+from hil.control.factory import make_guidance
+from hil.learning.spec import LearningSpec
+from hil.navstate import NavState
+from hil.pilco.policy_file import NumpyPolicy, load_policy
+
+
+class FeatureController:
+    """Guidance + feature extraction; subclasses choose the normalised action."""
+
+    def __init__(self, spec: LearningSpec, phase: str = "train") -> None:
+        self.spec = spec
+        self.phase = phase
+        self.guidance = make_guidance(spec.scenario, phase)
+        self._internals: dict[str, float] = {}
+
+    def reset(self) -> None:
+        """Restart the guidance (first target, path time zero)."""
+        self.guidance.reset()
+        self._internals = {}
+
+    @property
+    def done(self) -> bool:
+        """True once the guidance reached its last target (never for path tracking)."""
+        return bool(getattr(self.guidance, "done", False))
+
+    def features(self, t: float, state: NavState) -> np.ndarray:
+        """The policy state for time t (s) and the filtered state."""
+        ref = self.guidance.update(t, state) if self.spec.scenario.kind == "path" else self.guidance.update(state)
+        errors = ref.errors()
+        return np.array([errors[n] if n in errors else getattr(state, n) for n in self.spec.state_names])
+
+    def action(self, x: np.ndarray) -> np.ndarray:
+        """Normalised action in [-1, 1]^F for features x."""
+        raise NotImplementedError
+
+    def __call__(self, t: float, state: NavState) -> ActuatorCommand:
+        """Features -> normalised action -> actuator command."""
+        x = self.features(t, state)
+        a = np.clip(self.action(x), -1.0, 1.0)
+        self._internals = {**{f"x.{n}": float(v) for n, v in zip(self.spec.state_names, x)},
+                           **{f"a.{n}": float(v) for n, v in zip(self.spec.actions.names, a)}}
+        return self.spec.actions.to_command(a, t)
+
+    def internals(self) -> dict[str, Any]:
+        """Features and normalised actions of the last tick."""
+        return dict(self._internals)
+
+
+class PolicyController(FeatureController):
+    """Flies a trained PILCO policy (plain numpy, no JAX in the loop).
+
+    Attributes:
+        policy_hash: SHA-256 of the policy file flown (logged in the episode's metadata).
+    """
+
+    def __init__(self, spec: LearningSpec, policy: NumpyPolicy, policy_hash: str, phase: str = "train") -> None:
+        super().__init__(spec, phase)
+        if policy.state_dim != spec.state_dim or policy.action_dim != spec.action_dim:
+            raise ValueError(f"policy is {policy.state_dim}->{policy.action_dim}, the scenario needs "
+                             f"{spec.state_dim}->{spec.action_dim}")
+        self.policy = policy
+        self.policy_hash = policy_hash
+
+    @classmethod
+    def from_file(cls, path: str | Path, spec: LearningSpec, phase: str = "test") -> "PolicyController":
+        """Load a policy file (hash-checked) for ``spec``.
+
+        Raises:
+            PolicyFileError: a corrupt, tampered or wrong-version file.
+        """
+        policy = load_policy(path)
+        return cls(spec, policy, str(policy.to_dict()["sha256"]), phase)
+
+    def action(self, x: np.ndarray) -> np.ndarray:
+        """The policy's squashed output, already within [-1, 1]."""
+        return np.asarray(self.policy(x), float)
+
+
+class ExploreController(FeatureController):
+    """Random actuation for the first episodes: a smooth (first-order Gauss-Markov) random action.
+
+    Args:
+        seed: random stream.
+        correlation: a_k = c a_{k-1} + sqrt(1 - c^2) sigma N(0, 1) (per action), c in [0, 1).
+        sigma: stationary std of the normalised actions.
+        bias: mean normalised action per action name (e.g. keep the propeller turning).
+    """
+
+    def __init__(self, spec: LearningSpec, seed: int, *, correlation: float = 0.8, sigma: float = 0.6,
+                 bias: dict[str, float] | None = None) -> None:
+        super().__init__(spec, "train")
+        self._rng = np.random.default_rng(seed)
+        self._c = correlation
+        self._sigma = sigma
+        self._bias = np.array([(bias or {"propeller_rpm": 0.3}).get(n, 0.0) for n in spec.actions.names])
+        self._a = np.zeros(spec.action_dim)
+
+    def reset(self) -> None:
+        """Restart guidance; the random stream carries on."""
+        super().reset()
+        self._a = np.zeros(self.spec.action_dim)
+
+    def action(self, x: np.ndarray) -> np.ndarray:
+        """The next random action."""
+        noise = self._rng.standard_normal(self.spec.action_dim)
+        self._a = self._c * self._a + np.sqrt(1 - self._c**2) * self._sigma * noise
+        return self._bias + self._a
+

@@ -1,0 +1,104 @@
+"""Training data from dive logs: (x_t, u_t, x_t+1) transitions of the learned state features.
+
+Each tick of a learning dive logs the features ``x.<name>`` in the controller internals, and the
+command the envelope let through on ``/command/applied`` at the same time stamp. The action the
+model learns from is that *applied* command (what the vehicle really got), normalised.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hil.learning.spec import LearningSpec, wrap
+from hil.logs import LogError, read_episode
+
+
+@dataclass(frozen=True)
+class EpisodeData:
+    """One logged episode's contribution.
+
+    Attributes:
+        path: the log.
+        states: (T, D) features per tick; actions: (T, F) normalised applied actions.
+        transitions: usable (x, u, x') pairs (consecutive ticks, both finite).
+        recovered: the log was recovered from a killed dive (it contributes what it holds).
+        aborted: the episode ended by an envelope abort or crash.
+        note: a line on what was used.
+    """
+
+    path: Path
+    states: np.ndarray
+    actions: np.ndarray
+    transitions: int
+    recovered: bool
+    aborted: bool
+    note: str
+
+
+def episode_data(path: Path, spec: LearningSpec) -> EpisodeData:
+    """Features and applied actions of one learning dive.
+
+    Raises:
+        LogError: the log cannot be read even with recovery.
+    """
+    log = read_episode(path)
+    internals = log.controller_internals
+    keys = [f"x.{n}" for n in spec.state_names]
+    if not internals or any(k not in internals for k in keys):
+        return EpisodeData(path, np.zeros((0, spec.state_dim)), np.zeros((0, spec.action_dim)), 0, log.recovered,
+                           bool(log.results.get("aborted", False)), "no learning features logged (not a learning dive)")
+    t_x = np.asarray(internals["t_s"])
+    applied = log.commands_applied
+    # Join on the tick's time stamp: the safe-state commands after the episode have no features.
+    index = {float(t): i for i, t in enumerate(np.asarray(applied["t_s"]))}
+    rows = [(i, index[float(t)]) for i, t in enumerate(t_x) if float(t) in index]
+    xi = np.array([r[0] for r in rows], dtype=int)
+    ui = np.array([r[1] for r in rows], dtype=int)
+    states = np.stack([np.asarray(internals[k], float)[xi] for k in keys], axis=1) if rows else np.zeros((0, spec.state_dim))
+    actions = spec.actions.from_columns({k: np.asarray(v)[ui] for k, v in applied.items()}) if rows else np.zeros((0, spec.action_dim))
+    ok = np.isfinite(states).all(axis=1) & np.isfinite(actions).all(axis=1)
+    n = int(np.sum(ok[:-1] & ok[1:])) if len(ok) > 1 else 0
+    aborted = bool(log.results.get("aborted", False)) if log.results else True
+    note = f"{n} transitions" + (" (recovered after a kill: what the log holds)" if log.recovered else "")
+    if aborted:
+        note += f"; ended by {log.results.get('abort_limit') or 'an abort'}" if log.results else "; no results (killed)"
+    return EpisodeData(path, states, actions, n, log.recovered, aborted, note)
+
+
+def transitions(data: EpisodeData, spec: LearningSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(X, U, X') of one episode; angle differences across the wrap are unwrapped in X'."""
+    x, u = data.states, data.actions
+    ok = np.isfinite(x).all(axis=1) & np.isfinite(u).all(axis=1)
+    pair = ok[:-1] & ok[1:]
+    x0, u0, x1 = x[:-1][pair], u[:-1][pair], x[1:][pair].copy()
+    for i in spec.angle_indices:
+        # A heading error that jumps across +/-pi changed by the small wrapped amount, not 2 pi.
+        x1[:, i] = x0[:, i] + wrap(x1[:, i] - x0[:, i])
+    return x0, u0, x1
+
+
+def run_dataset(paths: list[Path], spec: LearningSpec) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], list[EpisodeData]]:
+    """All transitions of a run's learning dives, and what each log contributed.
+
+    Unreadable logs are reported (note) and skipped, never fatal.
+    """
+    xs, us, ys, infos = [], [], [], []
+    for path in paths:
+        try:
+            data = episode_data(path, spec)
+        except LogError as exc:
+            infos.append(EpisodeData(path, np.zeros((0, spec.state_dim)), np.zeros((0, spec.action_dim)), 0, False, True,
+                                     f"unreadable, skipped: {exc}"))
+            continue
+        infos.append(data)
+        x0, u0, x1 = transitions(data, spec)
+        xs.append(x0)
+        us.append(u0)
+        ys.append(x1)
+    if not xs:
+        empty = np.zeros((0, spec.state_dim))
+        return (empty, np.zeros((0, spec.action_dim)), empty), infos
+    return (np.concatenate(xs), np.concatenate(us), np.concatenate(ys)), infos

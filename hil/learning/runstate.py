@@ -1,0 +1,86 @@
+"""A campaign's run directory: its layout and its state file, written atomically after every step.
+
+Layout::
+
+    RUN_DIR/campaign.json        settings and the record of every step (the resume point)
+    RUN_DIR/episodes/NNN-KIND.mcap   learning dives (random exploration or a policy)
+    RUN_DIR/tests/NNN-KIND.mcap      test dives on the scenario's test course (policy or PID)
+    RUN_DIR/policies/policy-NNN.json every policy tried (hashed), with params-NNN.npz to warm-start
+    RUN_DIR/reports/train-NNN.json   training reports
+    RUN_DIR/summary.json, RUN_DIR/plots/*.png
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+STATE_FILE = "campaign.json"
+FORMAT_VERSION = 1
+
+
+class RunDirError(ValueError):
+    """The run directory holds another campaign, or its state file is unreadable."""
+
+
+@dataclass
+class RunState:
+    """Settings and progress of one campaign."""
+
+    root: Path
+    settings: dict[str, Any]
+    episodes: list[dict[str, Any]] = field(default_factory=list)
+    trainings: list[dict[str, Any]] = field(default_factory=list)
+    pid: dict[str, Any] | None = None
+
+    def path(self, *parts: str) -> Path:
+        """A path in the run directory (its folder created)."""
+        p = self.root.joinpath(*parts)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        return p
+
+    @classmethod
+    def open(cls, root: Path, settings: dict[str, Any]) -> "RunState":
+        """Resume the campaign in ``root`` or start one there.
+
+        Raises:
+            RunDirError: ``root`` holds a campaign with other settings, or a broken state file.
+        """
+        state_path = root / STATE_FILE
+        if not state_path.exists():
+            root.mkdir(parents=True, exist_ok=True)
+            state = cls(root, dict(settings))
+            state.save()
+            return state
+        try:
+            doc = json.loads(state_path.read_text())
+            if doc.get("format_version") != FORMAT_VERSION:
+                raise RunDirError(f"{state_path}: format_version {doc.get('format_version')!r}, expected {FORMAT_VERSION}")
+            saved = doc["settings"]
+        except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+            raise RunDirError(f"{state_path}: unreadable campaign state ({exc}); move it away to start over") from exc
+        differing = {k for k in ("scenario", "seed", "link") if saved.get(k) != settings.get(k)}
+        if differing:
+            raise RunDirError(f"{root} holds a campaign with other {', '.join(sorted(differing))}: "
+                              f"{ {k: saved.get(k) for k in differing} }; use another run directory")
+        saved.update({k: v for k, v in settings.items() if k not in ("scenario", "seed", "link")})
+        return cls(root, saved, doc.get("episodes", []), doc.get("trainings", []), doc.get("pid"))
+
+    def save(self) -> None:
+        """Write the state atomically (a kill leaves the old or the new file, never half of one)."""
+        doc = {"format_version": FORMAT_VERSION, "settings": self.settings, "episodes": self.episodes,
+               "trainings": self.trainings, "pid": self.pid}
+        tmp = self.root / (STATE_FILE + ".tmp")
+        tmp.write_text(json.dumps(doc, indent=1, default=_jsonable))
+        os.replace(tmp, self.root / STATE_FILE)
+
+
+def _jsonable(value: Any) -> Any:
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} is not JSON-able")

@@ -1,0 +1,145 @@
+"""What PILCO learns for a scenario: state features, actions and their ranges, cost, horizon."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from firmware_iface.messages import ActuatorCommand
+from hil.navstate import NavState
+from hil.safety.config import EnvelopeConfig
+from hil.scenario import Scenario
+
+ACTION_FIELDS = {"propeller_rpm": "propeller_rpm", "rudder_rad": "rudder_rad", "elevator_rad": "elevator_rad"}
+
+
+class LearningSpecError(ValueError):
+    """A scenario's [policy] section cannot be learned (unknown state or action names)."""
+
+
+@dataclass(frozen=True)
+class ActionMap:
+    """Normalised policy actions a in [-1, 1] <-> actuator commands, per action name.
+
+    ``a = -1`` is the low end of an action's range and ``a = +1`` the high end, so the sine
+    squashing of PILCO (|a| <= 1) can never ask for more than the range.
+    """
+
+    names: tuple[str, ...]
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+
+    def to_command(self, a: np.ndarray, t_s: float = 0.0) -> ActuatorCommand:
+        """Actuator command for normalised actions ``a`` (clipped to [-1, 1])."""
+        a = np.clip(np.asarray(a, float), -1.0, 1.0)
+        values = {n: lo + 0.5 * (ai + 1.0) * (hi - lo) for n, ai, lo, hi in zip(self.names, a, self.low, self.high)}
+        return ActuatorCommand(values.get("propeller_rpm", 0.0), values.get("rudder_rad", 0.0),
+                               values.get("elevator_rad", 0.0), t_s)
+
+    def from_columns(self, columns: dict[str, np.ndarray]) -> np.ndarray:
+        """Normalised actions (N, F) from logged command columns (the envelope's applied commands)."""
+        out = [2.0 * (np.asarray(columns[n], float) - lo) / (hi - lo) - 1.0 for n, lo, hi in zip(self.names, self.low, self.high)]
+        return np.clip(np.stack(out, axis=1), -1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class LearningSpec:
+    """The learning problem of one scenario.
+
+    Attributes:
+        scenario: the scenario.
+        state_names: the policy's (and the model's) state, e.g. (e_psi, e_theta, e_u), SI units.
+        actions: the action map.
+        horizon: steps of the training window (training duration x control rate).
+        dt_s: control period, s.
+        cost_weights: diagonal weights of the saturating cost on the state (1/unit^2).
+        cost_target: the cost's target state.
+        sparse_limit: above this many transitions the dynamics GP goes sparse (FITC).
+        angle_indices: state entries that are angles (wrapped), for the policy's sin/cos inputs.
+    """
+
+    scenario: Scenario
+    state_names: tuple[str, ...]
+    actions: ActionMap
+    horizon: int
+    dt_s: float
+    cost_weights: tuple[float, ...]
+    cost_target: tuple[float, ...]
+    sparse_limit: int
+    angle_indices: tuple[int, ...] = ()
+
+    @property
+    def state_dim(self) -> int:
+        """D."""
+        return len(self.state_names)
+
+    @property
+    def action_dim(self) -> int:
+        """F."""
+        return len(self.actions.names)
+
+
+DEFAULT_EXTRA_STATE: tuple[str, ...] = ("q", "r")
+"""Body rates added to the paper's error state (with zero cost weight).
+
+MULLAYA is open-loop unstable in pitch and yaw, so the error angles alone are not a Markov state at
+5-10 Hz: their next change depends on the pitch and yaw rates the fins have built up. With the
+rates in the state the dynamics GP can predict it; the cost still weighs only the paper's errors.
+"""
+
+
+def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tuple[str, ...] = DEFAULT_EXTRA_STATE) -> LearningSpec:
+    """Derive the learning problem from a scenario, with action ranges inside the envelope's clamps.
+
+    The state is the scenario's policy state followed by ``extra_state`` (NavState fields, cost weight 0).
+
+    Raises:
+        LearningSpecError: unknown action names or inconsistent lengths.
+    """
+    pol = scenario.policy
+    unknown = [a for a in pol.actions if a not in ACTION_FIELDS]
+    if unknown:
+        raise LearningSpecError(f"{scenario.source}: unknown policy actions {unknown}; known: {sorted(ACTION_FIELDS)}")
+    low, high = [], []
+    for name, lo, hi in zip(pol.actions, pol.action_min, pol.action_max):
+        if name == "propeller_rpm":
+            lo, hi = max(lo, 0.0), min(hi, envelope.max_rpm)
+        else:
+            lo, hi = max(lo, -envelope.max_fin_rad), min(hi, envelope.max_fin_rad)
+        if not lo < hi:
+            raise LearningSpecError(f"{scenario.source}: action {name} has an empty range inside the envelope")
+        low.append(lo)
+        high.append(hi)
+    if len(pol.cost_weights) != len(pol.state_names) or len(pol.cost_target) != len(pol.state_names):
+        raise LearningSpecError(f"{scenario.source}: cost weights and target must match the policy state")
+    horizon = int(round(scenario.training.duration_s * scenario.control_rate_hz))
+    extras = tuple(n for n in extra_state if n not in pol.state_names)
+    unknown_state = [n for n in extras if n not in NavState.FIELDS]
+    if unknown_state:
+        raise LearningSpecError(f"extra state {unknown_state} is not a navigation state field")
+    names = tuple(pol.state_names) + extras
+    angles = tuple(i for i, n in enumerate(names) if n in ("e_psi", "e_chi"))
+    return LearningSpec(
+        scenario=scenario,
+        state_names=names,
+        actions=ActionMap(tuple(pol.actions), tuple(low), tuple(high)),
+        horizon=horizon,
+        dt_s=1.0 / scenario.control_rate_hz,
+        cost_weights=tuple(pol.cost_weights) + (0.0,) * len(extras),
+        cost_target=tuple(pol.cost_target) + (0.0,) * len(extras),
+        sparse_limit=pol.sparse_gp_limit,
+        angle_indices=angles,
+    )
+
+
+def saturating_cost(states: np.ndarray, spec: LearningSpec) -> np.ndarray:
+    """Per-step cost 1 - exp(-1/2 (x - z)^T W (x - z)) of states (N, D) (numpy, for real episodes)."""
+    d = np.asarray(states, float) - np.asarray(spec.cost_target)
+    return 1.0 - np.exp(-0.5 * np.sum(d * d * np.asarray(spec.cost_weights), axis=1))
+
+
+def wrap(a: np.ndarray | float) -> np.ndarray | float:
+    """Wrap to [-pi, pi)."""
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi

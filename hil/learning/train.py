@@ -1,0 +1,205 @@
+"""One training iteration between dives: fit the dynamics GP, optimise the policy, predict its risk.
+
+Plain functions over arrays and files; the campaign and ``hil train`` call :func:`train_policy`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hil.learning.spec import LearningSpec
+from hil.pilco.dataset import Dataset
+from hil.pilco.gp import GPFitConfig
+from hil.pilco.learner import PilcoConfig, PilcoLearner
+
+HELD_OUT_FRACTION = 0.1
+
+
+@dataclass(frozen=True)
+class BreachLimit:
+    """A limit on one learned state, for the predicted breach probability: breach when x < low or x > high."""
+
+    name: str
+    index: int
+    low: float
+    high: float
+
+
+@dataclass
+class TrainReport:
+    """What a training iteration did and predicts (JSON-able through :meth:`as_dict`)."""
+
+    n_transitions: int
+    n_held_out: int
+    model_kind: str
+    held_out_rmse: dict[str, float]
+    held_out_smse: dict[str, float]
+    predicted_cost: float
+    predicted_cost_std: float
+    breach_probability: float
+    breach_by_limit: dict[str, float]
+    fit_seconds: float
+    optimise_seconds: float
+    total_seconds: float
+    optimiser_message: str
+    penalised: bool = False
+    refused: bool = False
+    notes: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        """For the report file and the campaign table."""
+        return dict(self.__dict__)
+
+
+def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, *, seed: int,
+                 policy_maxiter: int = 60, n_centres: int = 10, weights: tuple[float, ...] | None = None) -> PilcoConfig:
+    """The PILCO settings for a scenario (sparse above the scenario's limit)."""
+    return PilcoConfig(
+        state_dim=spec.state_dim, action_dim=spec.action_dim, horizon=spec.horizon,
+        u_max=np.ones(spec.action_dim), init_mean=init_mean, init_cov=init_cov,
+        cost_target=np.asarray(spec.cost_target, float),
+        cost_weights=np.diag(np.asarray(weights if weights is not None else spec.cost_weights, float)),
+        dt=spec.dt_s, policy_kind="rbf", n_centres=n_centres, policy_maxiter=policy_maxiter, seed=seed,
+        gp=GPFitConfig(restarts=1, sparse_threshold=spec.sparse_limit, n_inducing=min(300, spec.sparse_limit), seed=seed),
+    )  # fmt: skip
+
+
+def initial_distribution(starts: np.ndarray, floor: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and covariance of the episodes' first states (N, D), with a variance floor."""
+    starts = np.atleast_2d(np.asarray(starts, float))
+    mean = starts.mean(axis=0)
+    cov = np.cov(starts.T) if len(starts) > 1 else np.zeros((starts.shape[1], starts.shape[1]))
+    return mean, np.atleast_2d(cov) + floor * np.eye(starts.shape[1])
+
+
+def _held_out_split(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng([seed, n])
+    mask = np.zeros(n, dtype=bool)
+    k = int(n * HELD_OUT_FRACTION) if n >= 50 else 0
+    mask[rng.choice(n, size=k, replace=False)] = True
+    return mask
+
+
+def breach_probability(predicted: dict[str, np.ndarray], limits: list[BreachLimit]) -> tuple[float, dict[str, float]]:
+    """P(any limit breached over the horizon) from the predicted Gaussian marginals.
+
+    Per limit, the largest per-step probability of leaving [low, high]; overall, the union bound of
+    those (capped at 1). Marginals ignore correlation over time, so this is an estimate, logged beside
+    what then happens in the dive.
+    """
+    from scipy.stats import norm
+
+    mean, cov = predicted["state_mean"], predicted["state_cov"]
+    per: dict[str, float] = {}
+    for lim in limits:
+        m = mean[:, lim.index]
+        s = np.sqrt(np.maximum(cov[:, lim.index, lim.index], 1e-12))
+        p = norm.cdf((lim.low - m) / s) + norm.sf((lim.high - m) / s)
+        per[lim.name] = float(np.max(p))
+    return min(1.0, float(sum(per.values()))), per
+
+
+def train_policy(
+    spec: LearningSpec,
+    data: tuple[np.ndarray, np.ndarray, np.ndarray],
+    starts: np.ndarray,
+    *,
+    seed: int,
+    previous_params: dict[str, np.ndarray] | None = None,
+    limits: list[BreachLimit] | None = None,
+    breach_threshold: float = 0.05,
+    policy_maxiter: int = 60,
+) -> tuple[PilcoLearner, TrainReport]:
+    """Fit the GP on all transitions, optimise the policy (warm start), predict cost and breach risk.
+
+    Held-out fit: a random 10 % of the transitions is predicted by a GP fitted on the rest first.
+    When the predicted breach probability passes ``breach_threshold`` the policy is optimised once
+    more with the cost weights on the breaching states quadrupled (``penalised``); if it is still
+    above, ``refused`` is set and the caller must not fly it.
+
+    Raises:
+        DatasetError, NumericalError: from the PILCO library (too little data, numerical failure).
+    """
+    t_start = time.perf_counter()
+    x, u, x_next = data
+    notes: list[str] = []
+    mean0, cov0 = initial_distribution(starts)
+    learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter))
+    held = _held_out_split(len(x), seed)
+    rmse: dict[str, float] = {}
+    smse: dict[str, float] = {}
+    if held.any():
+        train_set = Dataset(spec.state_dim, spec.action_dim)
+        train_set.add_transitions(x[~held], u[~held], x_next[~held])
+        test_set = Dataset(spec.state_dim, spec.action_dim)
+        test_set.add_transitions(x[held], u[held], x_next[held])
+        learner.dataset = train_set
+        model = learner.fit_model()
+        xin, y = test_set.model_data(learner.spec.angle_indices, learner.spec.dynamics_inputs)
+        pred, _ = model.predict(xin)
+        for i, name in enumerate(spec.state_names):
+            err = pred[:, i] - y[:, i]
+            rmse[name] = float(np.sqrt(np.mean(err**2)))
+            smse[name] = float(np.mean(err**2) / max(np.var(y[:, i]), 1e-12))
+    else:
+        notes.append("fewer than 50 transitions: no held-out check")
+    full = Dataset(spec.state_dim, spec.action_dim)
+    full.add_transitions(x, u, x_next)
+    learner.dataset = full
+    t_fit = time.perf_counter()
+    model = learner.fit_model()
+    fit_s = time.perf_counter() - t_fit + (t_fit - t_start)
+    if previous_params is not None:
+        learner.params = {k: np.asarray(v, float) for k, v in previous_params.items()}
+    t_opt = time.perf_counter()
+    res = learner.improve_policy()
+    predicted = learner.predict()
+    p_breach, per = breach_probability(predicted, limits or [])
+    penalised = refused = False
+    if p_breach > breach_threshold:
+        penalised = True
+        worst = {lim.index for lim in (limits or []) if per[lim.name] > breach_threshold / max(1, len(limits or []))}
+        weights = tuple(w * (4.0 if i in worst else 1.0) for i, w in enumerate(spec.cost_weights))
+        notes.append(f"predicted breach {p_breach:.3f} > {breach_threshold}: re-optimised with weights {weights}")
+        penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter, weights=weights), full)
+        penalised_learner.model = model
+        penalised_learner.params = learner.params
+        penalised_learner.improve_policy()
+        # Judge the penalised policy on the original cost, so predicted costs stay comparable.
+        learner.params = penalised_learner.params
+        predicted = learner.predict()
+        p_breach, per = breach_probability(predicted, limits or [])
+        refused = p_breach > breach_threshold
+        if refused:
+            notes.append(f"still {p_breach:.3f} after the penalty: refused")
+    opt_s = time.perf_counter() - t_opt
+    cost_mean = float(np.sum(predicted["cost_mean"]))
+    cost_std = float(math.sqrt(max(float(np.sum(predicted["cost_var"])), 0.0)))
+    report = TrainReport(
+        n_transitions=len(x), n_held_out=int(held.sum()), model_kind=model.kind, held_out_rmse=rmse,
+        held_out_smse=smse, predicted_cost=cost_mean, predicted_cost_std=cost_std, breach_probability=p_breach,
+        breach_by_limit=per, fit_seconds=fit_s, optimise_seconds=opt_s, total_seconds=time.perf_counter() - t_start,
+        optimiser_message=res.message, penalised=penalised, refused=refused, notes=notes,
+    )  # fmt: skip
+    return learner, report
+
+
+def save_params(path: Path, params: dict[str, np.ndarray]) -> None:
+    """The policy's trainable parameters (to warm-start the next iteration), as npz without pickle."""
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **{k: np.asarray(v, float) for k, v in params.items()})
+    tmp.replace(path)
+
+
+def load_params(path: Path) -> dict[str, np.ndarray]:
+    """Read what :func:`save_params` wrote."""
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+

@@ -1,0 +1,123 @@
+"""The AUV side of learning: actions, features from real dives, datasets, run state, risk."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from hil.cli import main
+from hil.commands.compose import make_link
+from hil.episode.session import run_dive
+from hil.learning.controllers import ExploreController
+from hil.learning.dataset import episode_data, run_dataset, transitions
+from hil.learning.runstate import RunDirError, RunState
+from hil.learning.spec import learning_spec, saturating_cost
+from hil.learning.train import BreachLimit, breach_probability, initial_distribution
+from hil.navigation.ekf import NavNoise
+from hil.safety.config import load_envelope, tightened_by
+from hil.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def spec():  # type: ignore[no-untyped-def]
+    sc = load_scenario("waypoint")
+    return learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
+
+
+@pytest.fixture(scope="module")
+def explore_log(tmp_path_factory, spec) -> Path:  # type: ignore[no-untyped-def]
+    path = tmp_path_factory.mktemp("dives") / "explore.mcap"
+    sc = spec.scenario
+    link = make_link("sil:", scenario=sc, seed=3)
+    env = tightened_by(load_envelope(), sc.envelope)
+    asyncio.run(run_dive(link, ExploreController(spec, seed=3), env, rate_hz=sc.control_rate_hz,
+                         duration_s=sc.training.duration_s, log_path=path, metadata={},
+                         nav_noise=NavNoise.uniform(sc.noise_variance)))
+    return path
+
+
+def test_action_map_round_trip(spec) -> None:  # type: ignore[no-untyped-def]
+    a = np.array([[-1.0, 0.0, 1.0], [0.5, -0.5, 0.25]])
+    cmds = [spec.actions.to_command(row) for row in a]
+    assert cmds[0].propeller_rpm == 0.0 and cmds[0].elevator_rad == 0.0
+    assert cmds[0].rudder_rad == pytest.approx(spec.actions.high[2])
+    cols = {n: np.array([getattr(c, n) for c in cmds]) for n in spec.actions.names}
+    assert np.allclose(spec.actions.from_columns(cols), a)
+    assert spec.actions.to_command(np.array([5.0, -5.0, 0.0])).propeller_rpm == 3000.0, "clipped to the range"
+
+
+def test_spec_adds_rates_with_zero_cost(spec) -> None:  # type: ignore[no-untyped-def]
+    assert spec.state_names == ("e_psi", "e_theta", "e_u", "q", "r")
+    assert spec.cost_weights[3:] == (0.0, 0.0)
+    assert spec.horizon == 60 and spec.dt_s == pytest.approx(0.2), "12 s at 5 Hz"
+    assert max(abs(v) for v in spec.actions.high[1:]) <= load_envelope().max_fin_rad + 1e-12
+
+
+def test_dataset_from_a_real_dive_matches_the_log(explore_log: Path, spec) -> None:  # type: ignore[no-untyped-def]
+    data = episode_data(explore_log, spec)
+    assert data.states.shape == (60, 5) and data.actions.shape == (60, 3)
+    assert data.transitions == 59 and not data.recovered
+    assert np.all(np.abs(data.actions) <= 1.0)
+    assert data.actions[:, 0].std() > 0.05, "random actuation varies"
+    x0, u0, x1 = transitions(data, spec)
+    assert np.allclose(x1[:-1, 1:], x0[1:, 1:]), "x' of one transition is x of the next (non-angle entries)"
+    cost = saturating_cost(data.states, spec)
+    assert np.all((0 <= cost) & (cost <= 1))
+
+
+def test_truncated_log_still_contributes_and_says_so(explore_log: Path, spec, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    cut = tmp_path / "killed.mcap"
+    raw = explore_log.read_bytes()
+    cut.write_bytes(raw[: int(len(raw) * 0.9)])
+    bad = tmp_path / "garbage.mcap"
+    bad.write_bytes(b"not an mcap file at all")
+    (x, u, y), infos = run_dataset([explore_log, cut, bad], spec)
+    by_name = {i.path.name: i for i in infos}
+    assert by_name["killed.mcap"].recovered and "recovered" in by_name["killed.mcap"].note
+    assert 0 < by_name["killed.mcap"].transitions <= 59
+    assert by_name["garbage.mcap"].transitions == 0 and "unreadable" in by_name["garbage.mcap"].note
+    assert len(x) == 59 + by_name["killed.mcap"].transitions
+
+
+def test_breach_probability_matches_the_gaussian_tail() -> None:
+    mean = np.zeros((10, 2))
+    mean[:, 0] = np.linspace(0, 0.5, 10)
+    cov = np.tile(np.diag([0.01, 1.0]), (10, 1, 1))
+    p, per = breach_probability({"state_mean": mean, "state_cov": cov}, [BreachLimit("pitch", 0, -0.7, 0.7)])
+    from scipy.stats import norm
+
+    assert per["pitch"] == pytest.approx(norm.sf(0.2 / 0.1) + norm.cdf(-1.2 / 0.1))
+    assert p == pytest.approx(per["pitch"])
+
+
+def test_initial_distribution_has_a_floor() -> None:
+    m, c = initial_distribution(np.array([[1.0, 2.0]]))
+    assert np.allclose(m, [1, 2]) and np.all(np.linalg.eigvalsh(c) > 0)
+
+
+def test_run_state_resumes_and_refuses_another_campaign(tmp_path: Path) -> None:
+    s = RunState.open(tmp_path, {"scenario": "waypoint", "seed": 1, "link": "sil:", "max_episodes": 3})
+    s.episodes.append({"index": 0})
+    s.save()
+    again = RunState.open(tmp_path, {"scenario": "waypoint", "seed": 1, "link": "sil:", "max_episodes": 5})
+    assert again.episodes == [{"index": 0}] and again.settings["max_episodes"] == 5
+    with pytest.raises(RunDirError, match="seed"):
+        RunState.open(tmp_path, {"scenario": "waypoint", "seed": 2, "link": "sil:"})
+    (tmp_path / "campaign.json").write_text("{ broken")
+    with pytest.raises(RunDirError, match="unreadable"):
+        RunState.open(tmp_path, {"scenario": "waypoint", "seed": 1, "link": "sil:"})
+
+
+def test_dive_with_a_broken_policy_file_is_a_clear_error(tmp_path: Path) -> None:
+    bad = tmp_path / "policy.json"
+    bad.write_text(json.dumps({"format": "mullaya-pilco-policy", "version": 1}))
+    result = CliRunner().invoke(main, ["dive", "--scenario", "waypoint", "--controller", "policy", "--policy", str(bad),
+                                       "--log-dir", str(tmp_path / "logs")])
+    assert result.exit_code != 0 and "Traceback" not in result.output
+    assert "policy" in result.output.lower()
+    assert not (tmp_path / "logs").exists()
