@@ -144,7 +144,9 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
     scenario, envelope = _setup(scenario_name, envelope_file)
     spec = learning_spec(scenario, envelope)
     run_dir = run_dir or Path("runs") / f"{scenario.name}-s{seed}"
-    settings = {"scenario": scenario.name, "seed": seed, "link": url, "max_episodes": max_episodes, "n_random": n_random,
+    source = Path(scenario_name)
+    settings = {"scenario": scenario.name, "scenario_file": str(source.resolve()) if source.is_file() else scenario_name,
+                "seed": seed, "link": url, "max_episodes": max_episodes, "n_random": n_random,
                 "stop_on_success": stop_on_success, "breach_threshold": breach_threshold, "policy_maxiter": policy_maxiter,
                 "yes": yes}
     state = RunState.open(run_dir, settings)
@@ -180,7 +182,7 @@ def train_command(run_dir: Path, envelope_file: Path | None) -> None:
     if doc is None:
         raise click.ClickException(f"{run_dir} holds no campaign.json")
     settings = doc["settings"]
-    scenario, envelope = _setup(settings["scenario"], envelope_file)
+    scenario, envelope = _setup(settings.get("scenario_file", settings["scenario"]), envelope_file)
     spec = learning_spec(scenario, envelope)
     state = RunState.open(run_dir, settings)
 

@@ -78,11 +78,13 @@ def default_log_path(log_dir: Path, label: str, seed: int) -> Path:
 @click.option("--noise", type=float, default=None, help="SIL sensor noise variance (the scenario's by default).")
 @click.option("--fault", "faults", multiple=True, metavar="SPEC", help="SIL fault, e.g. nan:depth@10 (repeatable).")
 @click.option("--realtime/--virtual-time", default=False, show_default=True, help="Run the SIL plant on the wall clock.")
+@click.option("--navigation", type=click.Choice(["ekf", "raw"]), default="ekf", show_default=True,
+              help="What controllers see: the navigation filter, or raw sensor readings (no observer).")
 @one_line_errors
 def dive_command(
     url: str, scenario_name: str | None, controller_kind: str, command: str | None, policy_file: Path | None,
     envelope_file: Path | None, log_dir: Path, duration: float | None, rate: float | None, seed: int,
-    noise: float | None, faults: tuple[str, ...], realtime: bool,
+    noise: float | None, faults: tuple[str, ...], realtime: bool, navigation: str,
 ) -> None:
     """Run one dive (episode) and log it. The envelope is validated before anything is armed."""
     scenario = load_scenario(scenario_name) if scenario_name else None
@@ -92,7 +94,10 @@ def dive_command(
     controller = build_controller(controller_kind, scenario, command, policy_file, envelope)
     rate_hz = rate if rate is not None else (scenario.control_rate_hz if scenario else 10.0)
     if duration is None:
-        duration = scenario.envelope.max_duration_s if scenario else 60.0
+        if scenario is not None and scenario.path is not None:
+            duration = scenario.path.duration_s
+        else:
+            duration = scenario.envelope.max_duration_s if scenario else 60.0
     try:
         link = make_link(url, scenario=scenario, seed=seed, noise=noise, faults=faults, realtime=realtime)
     except (SimError, FirmwareIfaceError) as exc:
@@ -106,6 +111,7 @@ def dive_command(
         "policy_hash": getattr(controller, "policy_hash", None),
         "seed": seed,
         "faults": list(faults),
+        "navigation": navigation,
     }
     metrics = None
     if scenario is not None:
@@ -119,7 +125,7 @@ def dive_command(
         result = asyncio.run(run_dive(
             link, controller, envelope, rate_hz=rate_hz, duration_s=duration, log_path=log_path,
             metadata=metadata, nav_noise=NavNoise.uniform(max(scenario.noise_variance if scenario else (noise or 0.005), 1e-4)),
-            metrics=metrics, on_tick=live,
+            metrics=metrics, on_tick=live, raw_navigation=navigation == "raw",
         ))  # fmt: skip
     if live.last_line:
         click.echo(live.last_line)

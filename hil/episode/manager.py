@@ -32,6 +32,7 @@ from hil.episode.states import (
 from hil.episode.timing import LoopTimer
 from hil.logs.writer import EpisodeLogWriter
 from hil.navigation.ekf import NavigationError, NavigationFilter
+from hil.navigation.raw import RawNavigator
 from hil.navstate import NavState
 from hil.safety.envelope import ABORT, CLAMP, RECOVER, Intervention, SafetyEnvelope
 
@@ -71,7 +72,7 @@ class EpisodeManager:
         link: Link,
         controller: Controller,
         envelope: SafetyEnvelope,
-        navigator: NavigationFilter,
+        navigator: NavigationFilter | RawNavigator,
         *,
         rate_hz: float,
         duration_s: float,

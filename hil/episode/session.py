@@ -16,6 +16,7 @@ from hil.episode.manager import EpisodeManager, TickInfo
 from hil.episode.states import EpisodeResult
 from hil.logs.writer import EpisodeLogWriter
 from hil.navigation.ekf import NavigationFilter, NavNoise
+from hil.navigation.raw import RawNavigator
 from hil.safety.config import EnvelopeConfig
 from hil.safety.envelope import SafetyEnvelope
 
@@ -40,12 +41,14 @@ async def run_dive(
     metrics: Metrics | None = None,
     on_tick: Callable[[TickInfo], None] | None = None,
     position_guess: tuple[float, float] = (0.0, 0.0),
+    raw_navigation: bool = False,
 ) -> EpisodeResult:
     """Run one episode and log it to ``log_path`` (MCAP), with results in the log's metadata.
 
     Args:
         metrics: computes task results (arrival time, RMSE, ...) from the episode's result; they
             go into the log's results metadata beside the outcome and loop timing.
+        raw_navigation: controllers see the raw readings (no observer) instead of the filter.
 
     Raises:
         asyncio.CancelledError: after the safe state was commanded and the log closed.
@@ -57,9 +60,11 @@ async def run_dive(
         "duration_s": duration_s,
         "envelope": envelope.as_dict(),
         "envelope_hash": config_hash(envelope),
+        "navigation": "raw" if raw_navigation else "ekf",
     }
     manager = EpisodeManager(
-        link, controller, SafetyEnvelope(envelope), NavigationFilter(nav_noise), rate_hz=rate_hz,
+        link, controller, SafetyEnvelope(envelope), RawNavigator() if raw_navigation else NavigationFilter(nav_noise),
+        rate_hz=rate_hz,
         duration_s=duration_s, on_tick=on_tick, position_guess=position_guess,
     )  # fmt: skip
     writer = EpisodeLogWriter(log_path, meta) if log_path is not None else None

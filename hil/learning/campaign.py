@@ -22,7 +22,15 @@ from hil.learning.controllers import ExploreController, PolicyController
 from hil.learning.dataset import episode_data, run_dataset
 from hil.learning.runstate import RunState
 from hil.learning.spec import LearningSpec, saturating_cost
-from hil.learning.train import BreachLimit, TrainReport, load_params, save_params, train_policy
+from hil.learning.train import (
+    BreachLimit,
+    TrainReport,
+    load_hyper,
+    load_params,
+    save_hyper,
+    save_params,
+    train_policy,
+)
 from hil.pilco.policy_file import load_policy, save_policy
 from hil.tasks import task_metrics
 
@@ -179,12 +187,14 @@ class Campaign:
         data, infos = run_dataset(paths, self.spec)
         starts = np.array([i.states[0] for i in infos if len(i.states)])
         previous = self.state.root / "policies" / f"params-{iteration - 1:03d}.npz"
+        previous_gp = self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz"
         stop = asyncio.Event()
         watcher = asyncio.create_task(self.flyer.watch_health(stop, self.state.path("link-health.jsonl")))
         try:
             learner, report = await asyncio.to_thread(
                 train_policy, self.spec, data, starts, seed=self.settings["seed"] * 100 + iteration,
-                previous_params=load_params(previous) if previous.exists() else None, limits=self.limits,
+                previous_params=load_params(previous) if previous.exists() else None,
+                previous_hyper=load_hyper(previous_gp) if previous_gp.exists() else None, limits=self.limits,
                 breach_threshold=self.settings["breach_threshold"], policy_maxiter=self.settings["policy_maxiter"],
             )  # fmt: skip
         finally:
@@ -195,6 +205,8 @@ class Campaign:
                                                                       "iteration": iteration, "state": list(self.spec.state_names),
                                                                       "actions": list(self.spec.actions.names)}))
         save_params(self.state.path("policies", f"params-{iteration:03d}.npz"), learner.params)
+        if learner.model is not None:
+            save_hyper(self.state.path("policies", f"gp-{iteration:03d}.npz"), learner.model.hyper)
         doc = {"iteration": iteration, "policy": str(policy_path.relative_to(self.state.root)), "policy_hash": policy_hash,
                "episodes_used": [f"{i.path.name}: {i.note}" for i in infos], **report.as_dict()}
         self.state.path("reports", f"train-{iteration:03d}.json").write_text(_dumps(doc))

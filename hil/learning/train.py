@@ -15,7 +15,8 @@ import numpy as np
 
 from hil.learning.spec import LearningSpec
 from hil.pilco.dataset import Dataset
-from hil.pilco.gp import GPFitConfig
+from hil.pilco.gp import GPFitConfig, GPHyperparameters, GPModel, fit_gp, full_posterior
+from hil.pilco.posterior import predict_np
 from hil.pilco.learner import PilcoConfig, PilcoLearner
 
 HELD_OUT_FRACTION = 0.1
@@ -112,13 +113,15 @@ def train_policy(
     *,
     seed: int,
     previous_params: dict[str, np.ndarray] | None = None,
+    previous_hyper: GPHyperparameters | None = None,
     limits: list[BreachLimit] | None = None,
     breach_threshold: float = 0.05,
     policy_maxiter: int = 60,
 ) -> tuple[PilcoLearner, TrainReport]:
     """Fit the GP on all transitions, optimise the policy (warm start), predict cost and breach risk.
 
-    Held-out fit: a random 10 % of the transitions is predicted by a GP fitted on the rest first.
+    The GP fit is warm-started from ``previous_hyper`` (the last iteration's hyperparameters) with no
+    random restarts; the first fit uses the configured restarts.
     When the predicted breach probability passes ``breach_threshold`` the policy is optimised once
     more with the cost weights on the breaching states quadrupled (``penalised``); if it is still
     above, ``refused`` is set and the caller must not fly it.
@@ -131,30 +134,28 @@ def train_policy(
     notes: list[str] = []
     mean0, cov0 = initial_distribution(starts)
     learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter))
+    full = Dataset(spec.state_dim, spec.action_dim)
+    full.add_transitions(x, u, x_next)
+    learner.dataset = full
+    warm = previous_hyper is not None and previous_hyper.lengthscales.shape == (spec.state_dim, spec.state_dim + spec.action_dim)
+    model = _fit_warm(learner, previous_hyper) if warm else learner.fit_model()  # type: ignore[arg-type]
+    fit_s = time.perf_counter() - t_start
+    # Held-out check: a random 10 % predicted by the GP conditioned on the other 90 % (the
+    # hyperparameters are those fitted on everything; conditioning, not fitting, is what is held out,
+    # which keeps the check to one Cholesky instead of a second fit).
     held = _held_out_split(len(x), seed)
     rmse: dict[str, float] = {}
     smse: dict[str, float] = {}
     if held.any():
-        train_set = Dataset(spec.state_dim, spec.action_dim)
-        train_set.add_transitions(x[~held], u[~held], x_next[~held])
-        test_set = Dataset(spec.state_dim, spec.action_dim)
-        test_set.add_transitions(x[held], u[held], x_next[held])
-        learner.dataset = train_set
-        model = learner.fit_model()
-        xin, y = test_set.model_data(learner.spec.angle_indices, learner.spec.dynamics_inputs)
-        pred, _ = model.predict(xin)
+        xin, y = full.model_data(learner.spec.angle_indices, learner.spec.dynamics_inputs)
+        post = full_posterior(model.hyper, xin[~held], y[~held])
+        pred, _ = predict_np(post, xin[held])
         for i, name in enumerate(spec.state_names):
-            err = pred[:, i] - y[:, i]
+            err = pred[:, i] - y[held, i]
             rmse[name] = float(np.sqrt(np.mean(err**2)))
-            smse[name] = float(np.mean(err**2) / max(np.var(y[:, i]), 1e-12))
+            smse[name] = float(np.mean(err**2) / max(np.var(y[held, i]), 1e-12))
     else:
         notes.append("fewer than 50 transitions: no held-out check")
-    full = Dataset(spec.state_dim, spec.action_dim)
-    full.add_transitions(x, u, x_next)
-    learner.dataset = full
-    t_fit = time.perf_counter()
-    model = learner.fit_model()
-    fit_s = time.perf_counter() - t_fit + (t_fit - t_start)
     if previous_params is not None:
         learner.params = {k: np.asarray(v, float) for k, v in previous_params.items()}
     t_opt = time.perf_counter()
@@ -188,6 +189,25 @@ def train_policy(
         optimiser_message=res.message, penalised=penalised, refused=refused, notes=notes,
     )  # fmt: skip
     return learner, report
+
+
+def _fit_warm(learner: PilcoLearner, init: GPHyperparameters) -> GPModel:
+    """Fit from the previous hyperparameters without restarts (they are already a good basin)."""
+    x, y = learner.dataset.model_data(learner.spec.angle_indices, learner.spec.dynamics_inputs)
+    config = GPFitConfig(**{**learner.config.gp.__dict__, "restarts": 0})
+    learner.model = fit_gp(x, y, config=config, init=init)
+    return learner.model
+
+
+def save_hyper(path: Path, hyper: GPHyperparameters) -> None:
+    """The dynamics GP's hyperparameters, to warm-start the next fit."""
+    save_params(path, {"lengthscales": hyper.lengthscales, "signal_var": hyper.signal_var, "noise_var": hyper.noise_var})
+
+
+def load_hyper(path: Path) -> GPHyperparameters:
+    """Read what :func:`save_hyper` wrote."""
+    d = load_params(path)
+    return GPHyperparameters(d["lengthscales"], d["signal_var"], d["noise_var"])
 
 
 def save_params(path: Path, params: dict[str, np.ndarray]) -> None:
