@@ -3,7 +3,7 @@
 Each control tick does what an episode does to the plant: apply a command, advance one control
 period (RK4 substeps of dt), take a noisy sensor snapshot. Run:
 
-    python benchmarks/bench_plant.py [--seconds 600]
+    python benchmarks/bench_plant.py [--seconds 300]
 
 Target (issue 2): at least 500x real time on one core. The loop is single-threaded pure Python.
 """

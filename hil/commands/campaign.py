@@ -19,7 +19,7 @@ from hil.commands.errors import one_line_errors
 from hil.control.base import Controller
 from hil.episode.session import run_dive
 from hil.episode.states import EpisodeResult
-from hil.learning.campaign import Campaign, CampaignHooks
+from hil.learning.campaign import Campaign, CampaignHooks, OperatorDeclined
 from hil.learning.plots import write_campaign_plots
 from hil.learning.runstate import RunState
 from hil.learning.spec import learning_spec
@@ -164,7 +164,10 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
     metric = campaign.metric
     if state.episodes:
         console.log(f"resuming {run_dir}: {len(state.episodes)} episodes, {len(state.trainings)} trainings done")
-    summary = asyncio.run(campaign.run())
+    try:
+        summary = asyncio.run(campaign.run())
+    except OperatorDeclined as exc:
+        raise click.ClickException(f"{exc}; the vehicle stays disarmed. Re-run the same command to resume.") from None
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     plots = write_campaign_plots(run_dir, summary)
     console.print(_table(summary["episodes"], campaign.metric))

@@ -124,7 +124,7 @@ def dive_command(
     with LiveStatus(console) as live:
         result = asyncio.run(run_dive(
             link, controller, envelope, rate_hz=rate_hz, duration_s=duration, log_path=log_path,
-            metadata=metadata, nav_noise=NavNoise.uniform(max(scenario.noise_variance if scenario else (noise or 0.005), 1e-4)),
+            metadata=metadata, nav_noise=NavNoise.uniform(max(noise if noise is not None else (scenario.noise_variance if scenario else 0.005), 1e-4)),
             metrics=metrics, on_tick=live, raw_navigation=navigation == "raw",
         ))  # fmt: skip
     if live.last_line:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import math
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -98,6 +99,8 @@ class EpisodeManager:
         self._last_tel: Telemetry | None = None
         self._last_rx = 0.0
         self._offset: float | None = None
+        self._t_prev_tick: float | None = None
+        self._compute_s = 0.0
 
     # ----- public --------------------------------------------------------------------------------
     async def run(self) -> EpisodeResult:
@@ -185,7 +188,9 @@ class EpisodeManager:
                 self.timer.skipped_ticks += skipped
                 k += skipped
             t = now - self._t0
+            started = time.perf_counter()
             outcome = await self._tick(t, lateness)
+            self._compute_s = time.perf_counter() - started
             self.result.ticks += 1
             if outcome is not None:
                 return outcome
@@ -327,7 +332,10 @@ class EpisodeManager:
             log.command_applied(t, command)
             internals: dict[str, Any] = dict(self.controller.internals())
             log.controller_internals(t, internals)
-            log.loop_timing(t, {"lateness_s": lateness, "late_ticks": self.timer.late_ticks})
+            log.loop_timing(t, {"period_s": t - self._t_prev_tick if self._t_prev_tick is not None else self.period_s,
+                                # compute_s is the previous tick's: this one is still running.
+                                "jitter_s": lateness, "compute_s": self._compute_s, "overruns": self.timer.late_ticks})
+            self._t_prev_tick = t
             if self.result.ticks % max(1, int(round(1.0 / self.period_s))) == 0:
                 health = self.link.health()
                 log.link_health(t, dataclasses.asdict(health))

@@ -43,6 +43,10 @@ PAPER = {
 """The paper's reported results (NOTES section 3): PID and PILCO task metrics, episodes to a usable policy."""
 
 
+class OperatorDeclined(Exception):
+    """The operator answered no at a dive prompt; the campaign stops and can be resumed."""
+
+
 class Flyer(Protocol):
     """Flies one dive and logs it; built by the CLI for the embedded plant or a real link."""
 
@@ -124,7 +128,13 @@ class Campaign:
             await self._iterate()
         return self.summary()
 
+    def _confirm(self, what: str) -> None:
+        """In the field, ask the operator before arming (``--yes`` skips it)."""
+        if self.flyer.field and not self.settings.get("yes") and not self.hooks.confirm(f"{what} Arm and dive?"):
+            raise OperatorDeclined(f"the operator declined: {what}")
+
     async def _pid_baseline(self) -> None:
+        self._confirm("PID baseline on the test course.")
         self.hooks.on_stage("PID baseline on the test course")
         ctrl = make_controller(self.spec.scenario, "pid")
         path = self.state.path("tests", "pid.mcap")
@@ -136,6 +146,7 @@ class Campaign:
 
     async def _explore(self) -> None:
         index = len(self.state.episodes)
+        self._confirm(f"Dive {index}: random actuation for {self.spec.scenario.training.duration_s:g} s.")
         self.hooks.on_stage(f"episode {index}: random actuation")
         ctrl = ExploreController(self.spec, seed=self.settings["seed"] * 1000 + index)
         path = self.state.path("episodes", f"{index:03d}-random.mcap")
@@ -158,11 +169,8 @@ class Campaign:
         policy_path = self.state.root / training["policy"]
         policy = load_policy(policy_path)
         policy_hash = training["policy_hash"]
-        if self.flyer.field and not self.settings.get("yes"):
-            prompt = (f"Dive {index} with policy {policy_hash[:12]}: predicted cost {training['predicted_cost']:.2f}, "
-                      f"breach probability {training['breach_probability']:.3f}. Arm and dive?")
-            if not self.hooks.confirm(prompt):
-                raise KeyboardInterrupt("operator declined the dive")
+        self._confirm(f"Dive {index} with policy {policy_hash[:12]}: predicted cost {training['predicted_cost']:.2f}, "
+                      f"breach probability {training['breach_probability']:.3f}, then its test course.")
         self.hooks.on_stage(f"episode {index}: policy {training['iteration']}")
         path = self.state.path("episodes", f"{index:03d}-policy.mcap")
         result = await self._fly(PolicyController(self.spec, policy, policy_hash, "train"), "train", path,

@@ -57,7 +57,9 @@ class LearningSpec:
         cost_weights: diagonal weights of the saturating cost on the state (1/unit^2).
         cost_target: the cost's target state.
         sparse_limit: above this many transitions the dynamics GP goes sparse (FITC).
-        angle_indices: state entries that are angles (wrapped), for the policy's sin/cos inputs.
+        angle_indices: state entries that are wrapped angles; transitions across the wrap are unwrapped in
+            the dataset. They are fed to PILCO as plain numbers (no sin/cos), which is sound while the
+            envelope keeps turns under 180 deg.
     """
 
     scenario: Scenario

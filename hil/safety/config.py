@@ -206,7 +206,8 @@ def tightened_by(base: EnvelopeConfig, spec: Any) -> EnvelopeConfig:
 
     ``spec`` has a scenario envelope's fields: ``max_depth_m``, ``max_pitch_rad``, ``max_roll_rad``,
     ``max_heading_change_rad``, ``geofence_min_m``/``geofence_max_m`` ((north, east, down) m) and
-    ``max_duration_s``. The soft depth limit is put 20 % (at least 1 m) above the hard one.
+    ``max_duration_s``. The soft depth limit is put 20 % (at least 1 m) above the hard one. A box
+    geofence is intersected with the scenario's box; a polygon geofence is kept unchanged.
 
     Raises:
         EnvelopeConfigError: the result is inconsistent.
@@ -215,6 +216,18 @@ def tightened_by(base: EnvelopeConfig, spec: Any) -> EnvelopeConfig:
     soft = min(base.soft_max_depth_m, hard - max(1.0, 0.2 * hard))
     n0, e0 = spec.geofence_min_m[0], spec.geofence_min_m[1]
     n1, e1 = spec.geofence_max_m[0], spec.geofence_max_m[1]
+    fence = base.geofence_polygon_ne
+    norths, easts = [p[0] for p in fence], [p[1] for p in fence]
+    is_box = len(fence) == 4 and len(set(norths)) == 2 and len(set(easts)) == 2
+    if is_box:
+        # Intersect the two boxes: the scenario can shrink the fence, never move it outwards.
+        n0, n1 = max(n0, min(norths)), min(n1, max(norths))
+        e0, e1 = max(e0, min(easts)), min(e1, max(easts))
+        if not (n0 < n1 and e0 < e1):
+            raise EnvelopeConfigError("the scenario's geofence does not overlap the envelope's")
+        polygon = ((n0, e0), (n1, e0), (n1, e1), (n0, e1))
+    else:
+        polygon = fence  # a surveyed polygon stays as it is: the scenario box is not applied to it
     return base.with_limits(
         hard_max_depth_m=hard,
         soft_max_depth_m=soft,
@@ -222,6 +235,6 @@ def tightened_by(base: EnvelopeConfig, spec: Any) -> EnvelopeConfig:
         max_pitch_rad=min(base.max_pitch_rad, spec.max_pitch_rad),
         max_roll_rad=min(base.max_roll_rad, spec.max_roll_rad),
         max_heading_change_rad=min(base.max_heading_change_rad, spec.max_heading_change_rad),
-        geofence_polygon_ne=((n0, e0), (n1, e0), (n1, e1), (n0, e1)),
+        geofence_polygon_ne=polygon,
         max_duration_s=min(base.max_duration_s, spec.max_duration_s),
     )
