@@ -11,8 +11,9 @@ import abc
 import asyncio
 import collections
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Coroutine
 from dataclasses import dataclass, field
+from typing import Any
 
 from firmware_iface.clock import Clock, MonotonicClock
 from firmware_iface.errors import LinkError, LinkLost, LinkTimeout
@@ -25,6 +26,20 @@ HEARTBEAT_LOSS_S = 3.0
 """No heartbeat from the vehicle for this long means the link is lost, s."""
 
 _RATE_WINDOW_S = 2.0
+
+
+async def _cancel_and_wait(task: asyncio.Future[Any]) -> None:
+    """Cancel ``task`` and wait for it to finish, without hiding our own cancellation."""
+    if task.done():
+        if not task.cancelled():
+            task.exception()  # mark retrieved; the caller reads the result if it wants it
+        return
+    task.cancel()
+    try:
+        await asyncio.wait({task})
+    finally:
+        if task.done() and not task.cancelled():
+            task.exception()
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,6 +75,12 @@ class Link(abc.ABC):
 
     url: str = ""
 
+    heartbeat_timeout_s: float | None = HEARTBEAT_LOSS_S
+    """Declare the link lost after this long without a vehicle heartbeat, s (None: never).
+
+    The watchdog runs on wall-clock time, so it stays off for links with a virtual clock.
+    """
+
     def __init__(self, url: str = "", *, clock: Clock | None = None) -> None:
         self.url = url
         self.clock: Clock = clock if clock is not None else MonotonicClock()
@@ -76,6 +97,9 @@ class Link(abc.ABC):
         self._dropped = 0
         self._last_error: str | None = None
         self._lost: LinkError | None = None
+        # Set on loss or close so that bounded waits (arm, disarm) end at once instead of timing out.
+        self._ended = asyncio.Event()
+        self._watchdog: asyncio.Task[None] | None = None
 
     # ----- lifecycle -------------------------------------------------------------------------
     async def connect(self, timeout: float = DEFAULT_TIMEOUT_S) -> None:
@@ -96,6 +120,8 @@ class Link(abc.ABC):
             await self.close()
             raise
         self._connected = True
+        if self.heartbeat_timeout_s is not None and not self.clock.virtual:
+            self._watchdog = asyncio.create_task(self._watch_heartbeat())
 
     async def close(self) -> None:
         """Close the transport; safe to call twice."""
@@ -103,7 +129,11 @@ class Link(abc.ABC):
             return
         self._closed = True
         self._connected = False
+        self._ended.set()
+        watchdog, self._watchdog = self._watchdog, None
         try:
+            if watchdog is not None:
+                await _cancel_and_wait(watchdog)
             await self._close()
         finally:
             self._fail_subscribers(LinkError(f"{self.url}: link closed"))
@@ -241,7 +271,20 @@ class Link(abc.ABC):
         if self._lost is None:
             self._lost = error
             self._last_error = str(error)
+            self._ended.set()
             self._fail_subscribers(error)
+
+    async def _watch_heartbeat(self) -> None:
+        # Polling is enough: loss is judged to a quarter of the timeout, and no timer per heartbeat.
+        # The timeout is read at each check, so it may be changed on a connected link.
+        while self._lost is None:
+            timeout_s = self.heartbeat_timeout_s
+            if timeout_s is None:
+                return
+            await asyncio.sleep(min(0.25, timeout_s / 4.0))
+            last = self._last_heartbeat
+            if last is not None and time.monotonic() - last > timeout_s:
+                self._declare_lost(LinkLost(f"{self.url}: no heartbeat from the vehicle for {timeout_s:g} s"))
 
     def _fail_subscribers(self, error: BaseException) -> None:
         for queue in list(self._subscribers):
@@ -255,12 +298,27 @@ class Link(abc.ABC):
         if self._closed:
             raise LinkLost(f"{self.url}: link is closed")
 
-    async def _bounded(self, coro: object, timeout: float, what: str) -> None:
-        self._check_usable()
+    async def _bounded(self, coro: Coroutine[Any, Any, None], timeout: float, what: str) -> None:
+        """Run ``coro`` for at most ``timeout`` s; end early with the loss error if the link ends."""
         try:
-            await asyncio.wait_for(coro, timeout)  # type: ignore[arg-type]
-        except TimeoutError as exc:
-            raise LinkTimeout(f"{self.url}: no answer to {what} within {timeout:g} s") from exc
+            self._check_usable()
+        except BaseException:
+            coro.close()
+            raise
+        work = asyncio.ensure_future(coro)
+        ended = asyncio.ensure_future(self._ended.wait())
+        try:
+            done, _ = await asyncio.wait({work, ended}, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            await _cancel_and_wait(work)
+            await _cancel_and_wait(ended)
+        if work in done:
+            work.result()
+            return
+        if ended in done:
+            self._check_usable()
+            raise LinkLost(f"{self.url}: link ended during {what}")
+        raise LinkTimeout(f"{self.url}: no answer to {what} within {timeout:g} s")
 
     # ----- transport hooks -------------------------------------------------------------------
     @abc.abstractmethod

@@ -1,0 +1,164 @@
+"""``mavlink:`` link: the bridge side of the MULLAYA MAVLink profile over pymavlink.
+
+URL: ``mavlink:<pymavlink connection string>``, e.g. ``mavlink:udpout:127.0.0.1:14550`` (send
+first, to a vehicle that listens with ``udpin``) or ``mavlink:udpin:0.0.0.0:14550``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+
+from firmware_iface.clock import Clock
+from firmware_iface.errors import CommandRefused, LinkConfigError, LinkError
+from firmware_iface.link import Link
+from firmware_iface.messages import ActuatorCommand
+from firmware_iface.registry import split_url
+from firmware_iface.transports import mavlink_profile as profile
+from firmware_iface.transports.mavlink_io import MavEndpoint, Message, mavlink2, signing_key
+
+log = logging.getLogger(__name__)
+
+HEARTBEAT_PERIOD_S = 1.0
+"""Period of the bridge's own HEARTBEAT and TIMESYNC request, s."""
+ARM_RETRY_S = 0.5
+"""COMMAND_LONG is resent (confirmation + 1) if no COMMAND_ACK came within this long, s."""
+
+
+class MavlinkLink(Link):
+    """Operator-side MAVLink 2 link to one MULLAYA vehicle.
+
+    Args:
+        url: ``mavlink:<connection string>``.
+        clock: time source (wall clock by default).
+        signing_key: 32-byte secret or passphrase; when given, everything we send is signed and
+            unsigned or wrongly signed vehicle messages are dropped and counted.
+        source_system: our system id (200 by default; never 255, the ground stations' id).
+        target_system: the vehicle's system id.
+
+    Raises:
+        LinkConfigError: malformed URL or key.
+    """
+
+    def __init__(self, url: str, *, clock: Clock | None = None, signing_key: bytes | str | None = None,
+                 source_system: int = profile.BRIDGE_SYSTEM_ID,
+                 target_system: int = profile.VEHICLE_SYSTEM_ID) -> None:
+        super().__init__(url, clock=clock)
+        scheme, device = split_url(url)
+        if scheme != "mavlink" or not device:
+            raise LinkConfigError(f"{url!r} is not a mavlink: URL (e.g. mavlink:udpout:127.0.0.1:14550)")
+        if source_system == 255:
+            raise LinkConfigError("system id 255 belongs to ground stations; the bridge needs its own")
+        self.device = device
+        self.source_system = source_system
+        self.target_system = target_system
+        self._key = None if signing_key is None else _key(signing_key)
+        self._endpoint: MavEndpoint | None = None
+        self._first_heartbeat = asyncio.Event()
+        self._telemetry = profile.TelemetryAssembler()
+        self._status = profile.StatusAssembler()
+        self._acks: dict[int, asyncio.Future[int]] = {}
+        self._confirmation = 0
+        self._beat_task: asyncio.Task[None] | None = None
+        self.timesync_rtt_s: float | None = None
+        """Last TIMESYNC round trip, s (None before the first answer)."""
+
+    @property
+    def local_port(self) -> int | None:
+        """Our bound UDP port, if any."""
+        return None if self._endpoint is None else self._endpoint.local_port
+
+    async def _connect(self) -> None:
+        self._endpoint = MavEndpoint(
+            self.device, source_system=self.source_system, source_component=profile.BRIDGE_COMPONENT_ID,
+            on_message=self._on_message, on_bad=self._count_dropped, key=self._key, link_id=1,
+        )
+        await self._endpoint.open()
+        self._beat_task = asyncio.create_task(self._beat(), name=f"mavlink-heartbeat {self.device}")
+        await self._first_heartbeat.wait()
+
+    async def _close(self) -> None:
+        task, self._beat_task = self._beat_task, None
+        if task is not None:
+            task.cancel()
+            await asyncio.wait({task})
+        for fut in self._acks.values():
+            fut.cancel()
+        if self._endpoint is not None:
+            await self._endpoint.close()
+
+    async def _send_command(self, command: ActuatorCommand) -> None:
+        self._send(profile.encode_command(command, self.target_system))
+
+    async def _set_armed(self, armed: bool) -> None:
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[int] = loop.create_future()
+        key = mavlink2.MAV_CMD_COMPONENT_ARM_DISARM
+        self._acks[key] = fut
+        try:
+            confirmation = 0
+            while True:
+                # The caller's _bounded() owns the overall timeout; here we only pace retries.
+                self._send(profile.encode_arm(armed, confirmation, self.target_system))
+                done, _ = await asyncio.wait({fut}, timeout=ARM_RETRY_S)
+                if done:
+                    break
+                confirmation += 1
+        finally:
+            self._acks.pop(key, None)
+        result = fut.result()
+        if result != mavlink2.MAV_RESULT_ACCEPTED:
+            name = mavlink2.enums["MAV_RESULT"][result].name if result in mavlink2.enums["MAV_RESULT"] else str(result)
+            raise CommandRefused(f"{self.url}: vehicle refused to {'arm' if armed else 'disarm'} ({name})")
+
+    def _send(self, msg: Message) -> None:
+        if self._endpoint is None:
+            raise LinkError(f"{self.url}: not connected")
+        self._endpoint.send(msg)
+
+    async def _beat(self) -> None:
+        while True:
+            self._send(profile.bridge_heartbeat())
+            self._send(mavlink2.MAVLink_timesync_message(0, time.monotonic_ns()))
+            await asyncio.sleep(HEARTBEAT_PERIOD_S)
+
+    # ----- receive path (loop thread, called by MavEndpoint) ------------------------------------
+    def _on_message(self, msg: Message) -> None:
+        if msg.get_srcSystem() != self.target_system:
+            return  # another system on a shared link (a GCS, a camera): not ours to judge
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            if msg.type != mavlink2.MAV_TYPE_SUBMARINE:
+                return
+            self._deliver_heartbeat()
+            self._first_heartbeat.set()
+        elif kind == "COMMAND_ACK":
+            fut = self._acks.get(msg.command)
+            if fut is not None and not fut.done():
+                fut.set_result(msg.result)
+            return
+        elif kind == "TIMESYNC":
+            if msg.tc1 != 0:  # an answer to our request; ts1 echoes our stamp
+                self.timesync_rtt_s = (time.monotonic_ns() - msg.ts1) / 1e9
+            return
+        status = self._status.feed(msg)
+        if status is not None:
+            self._deliver_status(status)
+            return
+        try:
+            tel = self._telemetry.feed(msg)
+        except LinkError as exc:
+            self._count_dropped(str(exc))
+            return
+        if tel is not None:
+            self._deliver_telemetry(tel)
+
+
+def _key(key: bytes | str) -> bytes:
+    try:
+        return signing_key(key)
+    except LinkConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise LinkConfigError(f"bad MAVLink signing key: {exc}") from exc

@@ -1,0 +1,234 @@
+"""A pymavlink connection on the asyncio loop: one reader callback, one writer task.
+
+pymavlink is neither asyncio-native nor thread-safe (the MAVLink object holds the sequence
+number and the signing timestamp), so everything touching it runs on the loop thread: the fd is
+watched with ``loop.add_reader`` and drained on each wake-up, and every send goes through one
+queue served by one writer task, which packs what is queued into as few datagrams as possible.
+Both the bridge link and the vehicle server use this class.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hashlib
+import logging
+from collections.abc import Callable
+from typing import Any, TypeAlias
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
+
+from firmware_iface.errors import LinkConfigError, LinkError
+
+log = logging.getLogger(__name__)
+
+Message: TypeAlias = mavlink2.MAVLink_message
+
+_MAX_DATAGRAMS_PER_WAKE = 256
+"""Bound on the work done per reader wake-up, so a flood cannot starve the loop."""
+_RECV_BYTES = 65535
+_QUEUE_SIZE = 4096
+_MAX_BATCH = 64
+_MAX_DATAGRAM = 1400
+"""Bytes per write at most, so a batch stays within one Ethernet frame on a real network."""
+
+
+def signing_key(key: bytes | str) -> bytes:
+    """A 32-byte MAVLink 2 secret: raw bytes as given, or SHA-256 of a passphrase (MAVProxy's rule).
+
+    Raises:
+        LinkConfigError: bytes that are not 32 long, or an empty passphrase.
+    """
+    if isinstance(key, str):
+        if not key:
+            raise LinkConfigError("empty MAVLink signing passphrase")
+        return hashlib.sha256(key.encode()).digest()
+    if len(key) != 32:
+        raise LinkConfigError(f"a MAVLink signing key is 32 bytes, got {len(key)}")
+    return bytes(key)
+
+
+class MavEndpoint:
+    """One pymavlink connection, MAVLink 2 only, optionally signing and enforcing signatures.
+
+    Args:
+        device: pymavlink connection string, e.g. ``udpin:127.0.0.1:0`` or ``udpout:127.0.0.1:14550``.
+        source_system, source_component: our ids in every message we send.
+        key: MAVLink 2 signing secret (32 bytes) or None. When set, outgoing messages are signed
+            and incoming unsigned or wrongly signed ones are dropped (reported to ``on_bad``).
+        link_id: signing link id (0..255).
+        on_message: called on the loop thread with each accepted message.
+        on_bad: called with a reason for each datagram part that failed to parse or verify.
+    """
+
+    def __init__(self, device: str, *, source_system: int, source_component: int,
+                 on_message: Callable[[Message], None], on_bad: Callable[[str], None],
+                 key: bytes | None = None, link_id: int = 0) -> None:
+        self.device = device
+        self.source_system = source_system
+        self.source_component = source_component
+        self.key = key
+        self.link_id = link_id
+        self._on_message = on_message
+        self._on_bad = on_bad
+        self._conn: Any = None
+        self._fd: int | None = None
+        self._queue: asyncio.Queue[Message] = asyncio.Queue(maxsize=_QUEUE_SIZE)
+        self._writer: asyncio.Task[None] | None = None
+        self.sent = 0
+        self.send_dropped = 0
+        self.error: BaseException | None = None
+        self._datagrams = False
+
+    @property
+    def local_port(self) -> int | None:
+        """The UDP port we are bound to (useful with ``udpin:127.0.0.1:0``), else None."""
+        port = getattr(self._conn, "port", None)
+        if port is None or not hasattr(port, "getsockname"):
+            return None
+        return int(port.getsockname()[1])
+
+    async def open(self) -> None:
+        """Open the connection and start reading and writing.
+
+        Raises:
+            LinkConfigError: the connection string is malformed.
+            LinkError: the device could not be opened.
+        """
+        loop = asyncio.get_running_loop()
+        try:
+            # mavutil may block (TCP connect, serial open): keep that off the loop thread.
+            conn = await asyncio.to_thread(
+                mavutil.mavlink_connection, self.device,
+                source_system=self.source_system, source_component=self.source_component,
+            )
+        except (ValueError, IndexError) as exc:
+            raise LinkConfigError(f"bad MAVLink connection string {self.device!r}: {exc}") from exc
+        except OSError as exc:
+            raise LinkError(f"cannot open MAVLink connection {self.device!r}: {exc}") from exc
+        # mavutil picks its dialect from the MAVLINK20 environment variable and may switch the
+        # global dialect on the first v2 byte; we pin our own MAVLink 2 parser instead.
+        conn.mav = mavlink2.MAVLink(conn, srcSystem=self.source_system, srcComponent=self.source_component)
+        conn.mav.robust_parsing = True
+        conn.first_byte = False
+        conn.WIRE_PROTOCOL_VERSION = "2.0"
+        if self.key is not None:
+            conn.setup_signing(self.key, sign_outgoing=True, allow_unsigned_callback=None, link_id=self.link_id)
+        self._conn = conn
+        self._fd = conn.fd if isinstance(conn.fd, int) else conn.port.fileno()
+        self._datagrams = isinstance(conn, (mavutil.mavudp, mavutil.mavmcast))
+        loop.add_reader(self._fd, self._on_readable)
+        self._writer = asyncio.create_task(self._write_loop(), name=f"mavlink-writer {self.device}")
+
+    def send(self, msg: Message) -> None:
+        """Queue ``msg`` for the writer task (drops and counts it when the queue is full)."""
+        if self._writer is None:
+            raise LinkError(f"MAVLink connection {self.device!r} is not open")
+        if self.error is not None:
+            raise LinkError(f"MAVLink connection {self.device!r} failed: {self.error}") from self.error
+        try:
+            self._queue.put_nowait(msg)
+        except asyncio.QueueFull:
+            self.send_dropped += 1
+
+    async def close(self) -> None:
+        """Stop reading, flush what is queued (bounded), close; safe to call twice."""
+        if self._fd is not None:
+            asyncio.get_running_loop().remove_reader(self._fd)
+            self._fd = None
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            try:
+                await asyncio.wait_for(self._queue.join(), 0.2)
+            except TimeoutError:
+                pass  # a peer that is gone does not get to hold up close()
+            finally:
+                writer.cancel()
+                await asyncio.wait({writer})
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+    async def _write_loop(self) -> None:
+        conn = self._conn
+        while True:
+            batch = [await self._queue.get()]
+            while len(batch) < _MAX_BATCH and not self._queue.empty():
+                batch.append(self._queue.get_nowait())
+            try:
+                # One write per batch: a telemetry burst is one datagram, not six sendto() calls
+                # (each of which costs a trip through the kernel's loopback path).
+                for chunk in _pack(conn.mav, batch):
+                    conn.write(chunk)
+                self.sent += len(batch)
+            except OSError as exc:
+                # UDP send errors are swallowed inside pymavlink; this is TCP or serial failing.
+                self.error = exc
+                log.warning("MAVLink write on %s failed: %s", self.device, exc)
+            finally:
+                for _ in batch:
+                    self._queue.task_done()
+
+    def _on_readable(self) -> None:
+        conn = self._conn
+        if conn is None:
+            return
+        for _ in range(_MAX_DATAGRAMS_PER_WAKE):
+            try:
+                data = conn.recv(_RECV_BYTES)
+            except OSError as exc:
+                self.error = exc
+                self._on_bad(f"receive failed: {exc}")
+                return
+            if not data:
+                return
+            try:
+                # parse_buffer returns every message in the datagram (recv_msg would return one).
+                msgs = conn.mav.parse_buffer(data) or ()
+            except Exception as exc:  # hostile bytes can trip more than MAVError in pymavlink
+                msgs = ()
+                self._on_bad(f"unparseable datagram: {exc!r}")
+            if self._datagrams and conn.mav.buf_len() > 0:
+                # A MAVLink packet never spans UDP datagrams: a tail that promises more bytes is
+                # garbage, and keeping it would swallow the start of the next, good datagram.
+                _reset_parser(conn.mav)
+                self._on_bad("truncated packet at the end of a datagram")
+            for msg in msgs:
+                if msg.get_type() in ("BAD_DATA", "UNKNOWN"):
+                    self._on_bad(f"{msg.get_type()}: {getattr(msg, 'reason', 'unknown message id')}")
+                    continue
+                try:
+                    self._on_message(msg)
+                except Exception as exc:
+                    # One odd message must not take the reader down; the caller counts it.
+                    log.exception("MAVLink handler failed on %s", msg.get_type())
+                    self._on_bad(f"handler failed on {msg.get_type()}: {exc!r}")
+
+
+def _reset_parser(mav: mavlink2.MAVLink) -> None:
+    """Drop a partial packet from pymavlink's parser (its initial state, see MAVLink.__init__)."""
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+
+
+def _pack(mav: mavlink2.MAVLink, msgs: list[Message]) -> list[bytes]:
+    """Pack ``msgs`` in order into chunks of at most ``_MAX_DATAGRAM`` bytes.
+
+    Does what ``MAVLink.send`` does per message (pack, which signs; advance the sequence number;
+    count) but leaves the writing to the caller, so several messages share one datagram.
+    """
+    chunks: list[bytes] = []
+    current = bytearray()
+    for msg in msgs:
+        buf = msg.pack(mav)
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(buf)
+        if current and len(current) + len(buf) > _MAX_DATAGRAM:
+            chunks.append(bytes(current))
+            current = bytearray()
+        current += buf
+    if current:
+        chunks.append(bytes(current))
+    return chunks
