@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import os
 import socket
 import subprocess
 import sys
@@ -53,7 +54,11 @@ def main() -> None:
     """Run both dives and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=30.0, help="length of each dive, s")
+    parser.add_argument("--fifo", type=int, default=0, metavar="PRIO",
+                        help="run the operator process under SCHED_FIFO at this priority (root; 0: default scheduler)")
     args = parser.parse_args()
+    if args.fifo:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for label, log in (("with MCAP log", Path(tmp) / "dive.mcap"), ("without log", None)):
@@ -62,13 +67,15 @@ def main() -> None:
                                         "--depth", "3", "--duration", str(args.seconds + 40)],
                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             try:
-                time.sleep(1.5)
+                time.sleep(3.0)  # the vehicle process imports and binds its port
                 res, cpu, wall = asyncio.run(one_dive(port, args.seconds, log))
             finally:
                 vehicle.terminate()
                 vehicle.wait(10)
             rows.append((label, res, cpu, wall))
-    print(f"episode loop at 10 Hz over MAVLink (udpout -> udpin on 127.0.0.1), {args.seconds:g} s real-time dives")
+    sched = f"SCHED_FIFO {args.fifo}" if args.fifo else "default scheduler"
+    print(f"episode loop at 10 Hz over MAVLink (udpout -> udpin on 127.0.0.1), {args.seconds:g} s real-time dives, "
+          f"{sched}, load average {os.getloadavg()[0]:.1f}")
     print(f"{'':>15} {'ticks':>6} {'late':>5} {'p50 ms':>8} {'p99 ms':>8} {'CPU s':>7} {'CPU %':>6}  outcome")
     for label, res, cpu, wall in rows:
         print(f"{label:>15} {res['ticks']:>6} {res['late']:>5} {1e3 * res['p50']:>8.3f} {1e3 * res['p99']:>8.3f} "

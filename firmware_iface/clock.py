@@ -38,8 +38,16 @@ class MonotonicClock:
         """Event loop time, s."""
         return asyncio.get_running_loop().time()
 
+    spin_s = 0.0015
+    """The last part of a wait is spent yielding (``sleep(0)``) instead of in the selector, whose
+    millisecond timeout granularity would otherwise make every tick up to 1 ms late."""
+
     async def sleep_until(self, t: float) -> None:
         """Sleep until event loop time ``t``, s."""
         delay = t - self.now()
+        if delay > self.spin_s:
+            await asyncio.sleep(delay - self.spin_s)
         # A zero sleep still yields, so readers of the link get to run even in a late tick.
-        await asyncio.sleep(max(0.0, delay))
+        await asyncio.sleep(0)
+        while self.now() < t:
+            await asyncio.sleep(0)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -173,6 +174,17 @@ class EpisodeManager:
         self._event(0.0, "info", "vehicle.armed", f"armed over {self.link.url}", {})
 
     async def _control_loop(self) -> tuple[Outcome, str, Intervention | None]:
+        clock, period = self.link.clock, self.period_s
+        # Everything allocated so far (modules, models, the link) lives for the whole dive: moving
+        # it out of the collector's reach keeps full collections, and so tick jitter, short.
+        gc.collect()
+        gc.freeze()
+        try:
+            return await self._ticks()
+        finally:
+            gc.unfreeze()  # a campaign flies many dives in one process: let the next one start clean
+
+    async def _ticks(self) -> tuple[Outcome, str, Intervention | None]:
         clock, period = self.link.clock, self.period_s
         self._t0 = self.result.clock_start_s = clock.now()
         k = 0
