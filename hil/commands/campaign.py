@@ -131,7 +131,7 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
 @click.option("--episodes", "max_episodes", type=int, default=10, show_default=True, help="Learning dives in all (random + policy).")
 @click.option("--random-episodes", "n_random", type=int, default=2, show_default=True)
 @click.option("--stop-on-success/--all-episodes", default=False, show_default=True)
-@click.option("--breach-threshold", type=float, default=0.05, show_default=True,
+@click.option("--breach-threshold", type=float, default=0.2, show_default=True,
               help="Predicted breach probability above which a policy is penalised, then refused.")
 @click.option("--policy-iterations", "policy_maxiter", type=int, default=60, show_default=True, help="L-BFGS-B iterations per training.")
 @click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)

@@ -155,16 +155,18 @@ class Campaign:
 
     async def _iterate(self) -> None:
         index = len(self.state.episodes)
-        n_train = len(self.state.trainings)
-        if n_train <= sum(e["controller"] == "policy" for e in self.state.episodes):
-            report = await self._train(n_train + 1)
-        else:
-            report = None  # resumed after training, before its dive: fly what was trained
+        trainings = self.state.trainings
+        report = None
+        if not trainings or trainings[-1].get("consumed"):
+            report = await self._train(len(trainings) + 1)
+        # else: resumed after a training, before its dive: fly what was trained
         training = self.state.trainings[-1]
         if training["refused"]:
             self.hooks.on_stage(f"policy {training['iteration']} refused (predicted breach "
                                 f"{training['breach_probability']:.3f}): exploring instead")
             await self._explore()
+            training["consumed"] = True
+            self.state.save()
             return
         policy_path = self.state.root / training["policy"]
         policy = load_policy(policy_path)
@@ -183,6 +185,7 @@ class Campaign:
         metrics["success"] = success(self.spec, metrics, test, self.state.pid)
         metrics["test_log"] = str(test_path.relative_to(self.state.root))
         metrics["test_aborted"] = test.abort is not None
+        training["consumed"] = True
         self._record(index, "policy", path, result, training, metrics, report)
 
     async def train_next(self) -> TrainReport:
