@@ -20,9 +20,8 @@ from collections.abc import Mapping
 
 from firmware_iface.messages import ActuatorCommand
 from hil.control.actuation import ActuatorMap
-from hil.control.autopilot import Autopilot
-from hil.control.base import StepClock
 from hil.control.errors import ControllerConfigError
+from hil.control.guided import AutopilotController, GuidedController
 from hil.control.pid import Pid, PidGains
 from hil.guidance.los import LosPathTracking, LosReference
 from hil.navstate import NavState
@@ -45,7 +44,16 @@ def _reference_internals(ref: LosReference) -> dict[str, float]:
     return out
 
 
-class LosPid:
+class _PathTracking:
+    """Mixin of the path-tracking baselines: they have no completion of their own."""
+
+    @property
+    def done(self) -> bool:
+        """Never: the episode ends at the path's duration."""
+        return False
+
+
+class LosPid(_PathTracking, GuidedController[LosPathTracking]):
     """The authors' LOS-PID: LOS path tracking, PIDs with feed-forward on force and moments.
 
     Args:
@@ -73,28 +81,13 @@ class LosPid:
         if missing:
             raise ControllerConfigError(f"LOS-PID feed-forward needs {', '.join(missing)}")
         self.ff = {k: float(feedforward[k]) for k in FEEDFORWARD_TERMS}
-        self.guidance = guidance
+        super().__init__(guidance, nominal_dt_s)
         self.speed, self.elevation, self.azimuth = Pid(speed), Pid(elevation), Pid(azimuth, angular=True)
         self.actuators = actuators
-        self.clock = StepClock(nominal_dt_s)
-        self._internals: dict[str, float] = {}
 
-    def reset(self) -> None:
-        """Zero the loops."""
+    def _reset_loops(self) -> None:
         for loop in (self.speed, self.elevation, self.azimuth):
             loop.reset()
-        self.guidance.reset()
-        self.clock.reset()
-        self._internals = {}
-
-    @property
-    def done(self) -> bool:
-        """Path tracking has no completion of its own: the episode ends at the path's duration."""
-        return False
-
-    def internals(self) -> dict[str, float]:
-        """Latest LOS errors, efforts and loop terms."""
-        return dict(self._internals)
 
     def __call__(self, t: float, state: NavState) -> ActuatorCommand:
         """Command at time t (s)."""
@@ -127,34 +120,17 @@ class LosPid:
         return cmd
 
 
-class LosAutopilotPid:
+class LosAutopilotPid(_PathTracking, AutopilotController[LosPathTracking]):
     """LOS path tracking with fin-angle autopilots on psi_d = chi_d - beta and theta_d = upsilon_d + alpha.
 
     Plant-agnostic alternative to :class:`LosPid`: no model coefficients, same loops as the
     waypoint baseline.
+
+    Args:
+        guidance: LOS path tracking on the timed path.
+        autopilot: the speed/heading/pitch loops.
+        nominal_dt_s: step on the first call, s.
     """
-
-    def __init__(self, guidance: LosPathTracking, autopilot: Autopilot, nominal_dt_s: float) -> None:
-        self.guidance = guidance
-        self.autopilot = autopilot
-        self.clock = StepClock(nominal_dt_s)
-        self._internals: dict[str, float] = {}
-
-    def reset(self) -> None:
-        """Zero the loops."""
-        self.guidance.reset()
-        self.autopilot.reset()
-        self.clock.reset()
-        self._internals = {}
-
-    @property
-    def done(self) -> bool:
-        """Never: the episode ends at the path's duration."""
-        return False
-
-    def internals(self) -> dict[str, float]:
-        """Latest LOS errors and loop terms."""
-        return dict(self._internals)
 
     def __call__(self, t: float, state: NavState) -> ActuatorCommand:
         """Command at time t (s)."""

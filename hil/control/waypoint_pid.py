@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from firmware_iface.messages import ActuatorCommand
 from hil.control.autopilot import Autopilot
-from hil.control.base import StepClock
+from hil.control.guided import AutopilotController
 from hil.control.pid import Pid, PidGains
 from hil.guidance.waypoint import WaypointGuidance, WaypointReference
 from hil.navstate import NavState
@@ -20,7 +20,7 @@ def _reference_internals(ref: WaypointReference) -> dict[str, float]:
     }
 
 
-class WaypointPid:
+class WaypointPid(AutopilotController[WaypointGuidance]):
     """Waypoint PID: speed, azimuth and elevation loops on the waypoint guidance's references.
 
     Once the guidance is done the command is neutral (propeller off, fins centred).
@@ -31,27 +31,10 @@ class WaypointPid:
         nominal_dt_s: step used on the first call, s.
     """
 
-    def __init__(self, guidance: WaypointGuidance, autopilot: Autopilot, nominal_dt_s: float) -> None:
-        self.guidance = guidance
-        self.autopilot = autopilot
-        self.clock = StepClock(nominal_dt_s)
-        self._internals: dict[str, float] = {}
-
-    def reset(self) -> None:
-        """Back to the first target with zeroed loops."""
-        self.guidance.reset()
-        self.autopilot.reset()
-        self.clock.reset()
-        self._internals = {}
-
     @property
     def done(self) -> bool:
         """True once within the stop radius of the last target."""
         return self.guidance.done
-
-    def internals(self) -> dict[str, float]:
-        """Latest references, errors and loop terms."""
-        return dict(self._internals)
 
     def __call__(self, t: float, state: NavState) -> ActuatorCommand:
         """Command at time t (s)."""
@@ -85,9 +68,8 @@ class DepthPid(WaypointPid):
         super().__init__(guidance, autopilot, nominal_dt_s)
         self.depth = Pid(depth)
 
-    def reset(self) -> None:
-        """Back to the first target with zeroed loops."""
-        super().reset()
+    def _reset_loops(self) -> None:
+        super()._reset_loops()
         self.depth.reset()
 
     def _theta_d(self, ref: WaypointReference, state: NavState, dt: float) -> float:

@@ -1,23 +1,13 @@
-"""Scenario files: load and validate a TOML scenario into frozen dataclasses.
+"""Typed reading of scenario TOML tables into the dataclasses of :mod:`hil.scenario.types`.
 
-A scenario is one of the paper's tasks (``waypoint``, ``depth``, ``depth3``, ``path`` in
-``hil/scenarios/``) or a user's copy of one. Angles are written in degrees in the files (keys
-ending ``_deg``) and held in radians here (``_rad``); every other key names its unit. PID loop
-limits (``out_min``/``out_max``) are in the loop's output unit (rpm, rad, N, N m).
-
-Every problem is reported as a :class:`ScenarioError` naming the file, the ``[section].key``
-and what was expected: unknown keys or sections, wrong types, missing fields, and values that
-contradict each other (a target outside the geofence, a stop radius above the switch radius).
+:class:`_Section` wraps one table: typed getters that raise :class:`ScenarioError` naming the
+file and ``[section].key``, and ``close`` to reject keys nobody asked for. The ``_read_*``
+helpers read one section each and check the values within it.
 """
 
 from __future__ import annotations
 
 import math
-import tomllib
-from collections.abc import Mapping
-from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path as FsPath
 from types import MappingProxyType
 from typing import Any
 
@@ -27,153 +17,23 @@ from hil.control.errors import ControllerConfigError
 from hil.control.pid import PidGains
 from hil.guidance.errors import GuidanceError
 from hil.guidance.los import LosGains
-from hil.guidance.paths import Helix, LinearRamp, TimedPath
+from hil.guidance.paths import Helix, LinearRamp
+from hil.scenario.types import (
+    ACTION_NAMES,
+    REQUIRED_LOOPS,
+    STATE_NAMES,
+    ControllerSpec,
+    EnvelopeSpec,
+    LosSpec,
+    PathSpec,
+    Point,
+    PolicySpec,
+    ScenarioError,
+    StartSpec,
+    WaypointSpec,
+)
 
-Point = tuple[float, float, float]
-KINDS = ("waypoint", "depth", "path")
-STATE_NAMES = {
-    "waypoint": ("e_psi", "e_theta", "e_u", "e_z"),
-    "depth": ("e_psi", "e_theta", "e_u", "e_z"),
-    "path": ("e_mu", "e_upsilon", "e_chi", "e_psi", "e_theta"),
-}
-"""Policy-state names each kind's guidance provides (``WaypointReference``/``LosReference.errors``)."""
-ACTION_NAMES = ("propeller_rpm", "rudder_rad", "elevator_rad", "thrust_n", "pitch_moment_nm", "yaw_moment_nm")
-REQUIRED_LOOPS = {
-    "waypoint": ("speed", "heading", "pitch"),
-    "depth": ("speed", "heading", "pitch", "depth"),
-    "path": ("speed", "elevation", "azimuth"),
-}
 _MISSING = object()
-
-
-class ScenarioError(ValueError):
-    """A scenario file is missing, unreadable, or has a bad, missing, unknown or inconsistent value."""
-
-
-@dataclass(frozen=True)
-class StartSpec:
-    """Initial state: eta = [x, y, z, phi, theta, psi] (m, rad), nu (m/s, rad/s), position variance (m^2)."""
-
-    eta: tuple[float, ...]
-    nu: tuple[float, ...]
-    position_variance_m2: float
-
-
-@dataclass(frozen=True)
-class WaypointSpec:
-    """Test targets (m), desired surge (m/s), switch/stop radii (m), optional depth to hold (m)."""
-
-    targets_m: tuple[Point, ...]
-    desired_surge_m_s: float
-    switch_radius_m: float
-    stop_radius_m: float
-    hold_depth_m: float | None
-
-
-@dataclass(frozen=True)
-class PathSpec:
-    """The path-tracking reference: a helix with a linear ramp w(t), over ``duration_s`` (s)."""
-
-    helix: Helix
-    ramp: LinearRamp
-    duration_s: float
-
-    def timed_path(self) -> TimedPath:
-        """The helix with its time law."""
-        return TimedPath(self.helix, self.ramp)
-
-
-@dataclass(frozen=True)
-class LosSpec:
-    """LOS gains and the cap on the desired speed (m/s)."""
-
-    gains: LosGains
-    max_speed_m_s: float
-
-
-@dataclass(frozen=True)
-class TrainingSpec:
-    """Learning episodes: length (s) and, for waypoint kinds, the training targets (m)."""
-
-    duration_s: float
-    targets_m: tuple[Point, ...]
-
-
-@dataclass(frozen=True)
-class EnvelopeSpec:
-    """Safety envelope limits (m, rad, s); ``max_heading_change_rad`` bounds |psi(t) - psi(0)| unwrapped."""
-
-    max_depth_m: float
-    max_pitch_rad: float
-    max_roll_rad: float
-    max_heading_change_rad: float
-    geofence_min_m: Point
-    geofence_max_m: Point
-    max_duration_s: float
-
-    def contains(self, p: Point) -> bool:
-        """True when p lies inside the geofence box."""
-        return all(lo <= v <= hi for lo, v, hi in zip(self.geofence_min_m, p, self.geofence_max_m))
-
-
-@dataclass(frozen=True)
-class PolicySpec:
-    """What PILCO learns: state error names, actions and their limits, saturating-cost target and
-    diagonal weights (1/unit^2 of each state), and the sparse-GP size limit (points)."""
-
-    state_names: tuple[str, ...]
-    actions: tuple[str, ...]
-    action_min: tuple[float, ...]
-    action_max: tuple[float, ...]
-    cost_target: tuple[float, ...]
-    cost_weights: tuple[float, ...]
-    sparse_gp_limit: int
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """Baseline PID loops by name, feed-forward coefficients by name, actuator conversion."""
-
-    loops: Mapping[str, PidGains]
-    feedforward: Mapping[str, float]
-    actuators: ActuatorMap
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """One validated scenario. ``waypoints`` is set for kinds waypoint/depth, ``path``/``los`` for path."""
-
-    name: str
-    kind: str
-    description: str
-    source: str
-    control_rate_hz: float
-    noise_variance: float
-    start: StartSpec
-    training: TrainingSpec
-    envelope: EnvelopeSpec
-    policy: PolicySpec
-    controller: ControllerSpec
-    waypoints: WaypointSpec | None = None
-    path: PathSpec | None = None
-    los: LosSpec | None = None
-
-    @property
-    def dt_s(self) -> float:
-        """Control period 1 / control_rate_hz, s."""
-        return 1.0 / self.control_rate_hz
-
-    def targets(self, phase: str = "test") -> tuple[Point, ...]:
-        """Targets of ``phase`` ("test" or "train"); empty for a path scenario.
-
-        Raises:
-            ScenarioError: an unknown phase.
-        """
-        if phase not in ("test", "train"):
-            raise ScenarioError(f"phase must be 'test' or 'train', got {phase!r}")
-        if self.waypoints is None:
-            return ()
-        return self.training.targets_m if phase == "train" else self.waypoints.targets_m
 
 
 class _Section:
@@ -414,89 +274,3 @@ def _read_waypoints(sec: _Section) -> WaypointSpec:
         raise sec.fail("stop_radius_m", f"{spec.stop_radius_m} exceeds switch_radius_m {spec.switch_radius_m}")
     sec.close()
     return spec
-
-
-def _check_consistency(sc: Scenario) -> None:
-    env, src = sc.envelope, sc.source
-    start = sc.start.eta[:3]
-    if not env.contains(start):  # type: ignore[arg-type]
-        raise ScenarioError(f"{src}: [start].position_m {start} lies outside the geofence")
-    if sc.training.duration_s > env.max_duration_s:
-        raise ScenarioError(f"{src}: [training].duration_s exceeds [envelope].max_duration_s")
-    if sc.path is not None and sc.path.duration_s > env.max_duration_s:
-        raise ScenarioError(f"{src}: [path].duration_s exceeds [envelope].max_duration_s")
-    for where, points in (("[guidance].targets_m", sc.targets("test")), ("[training].targets_m", sc.targets("train"))):
-        for p in points:
-            if not env.contains(p) or p[2] > env.max_depth_m:
-                raise ScenarioError(f"{src}: {where}: target {list(p)} lies outside the geofence or below max_depth_m")
-    hold = sc.waypoints.hold_depth_m if sc.waypoints is not None else None
-    if hold is not None and not 0.0 <= hold <= env.max_depth_m:
-        raise ScenarioError(f"{src}: [guidance].hold_depth_m {hold} outside 0..max_depth_m")
-
-
-def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario:
-    """Validate parsed TOML ``data`` into a :class:`Scenario` (``source`` names it in errors).
-
-    Raises:
-        ScenarioError: any unknown, missing, mistyped or inconsistent value.
-    """
-    top = _Section(data, "", source)
-    head = top.sub("scenario")
-    assert head is not None
-    kind = head.text("kind", choices=KINDS)
-    name, description = head.text("name"), head.text("description", "")
-    rate, noise = head.num("control_rate_hz", positive=True), head.num("noise_variance", lo=0.0)
-    head.close()
-    start = _read_start(top.sub("start"))  # type: ignore[arg-type]
-    waypoints = path = los = None
-    if kind == "path":
-        path, los = _read_path(top)
-    else:
-        waypoints = _read_waypoints(top.sub("guidance"))  # type: ignore[arg-type]
-    train = top.sub("training")
-    assert train is not None
-    targets = train.points("targets_m") if kind != "path" else ()
-    if kind != "path" and not targets:
-        raise train.fail("targets_m", "needs at least one target")
-    training = TrainingSpec(train.num("duration_s", positive=True), targets)
-    train.close()
-    envelope = _read_envelope(top.sub("envelope"))  # type: ignore[arg-type]
-    policy = _read_policy(top.sub("policy"), kind)  # type: ignore[arg-type]
-    controller = _read_controller(top.sub("controller"), kind)  # type: ignore[arg-type]
-    top.close()
-    sc = Scenario(name, kind, description, source, rate, noise, start, training, envelope, policy,
-                  controller, waypoints, path, los)  # fmt: skip
-    _check_consistency(sc)
-    return sc
-
-
-def list_scenarios() -> list[str]:
-    """Names of the scenarios shipped in ``hil/scenarios``."""
-    folder = resources.files("hil") / "scenarios"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
-
-
-def load_scenario(name_or_path: str | FsPath) -> Scenario:
-    """Load a shipped scenario by name (``"waypoint"``) or any TOML file by path.
-
-    Raises:
-        ScenarioError: no such scenario or file, invalid TOML, or invalid content.
-    """
-    text_name = str(name_or_path)
-    if isinstance(name_or_path, str) and not text_name.endswith(".toml") and "/" not in text_name:
-        if text_name not in list_scenarios():
-            raise ScenarioError(f"unknown scenario {text_name!r} (shipped: {', '.join(list_scenarios())})")
-        resource = resources.files("hil") / "scenarios" / f"{text_name}.toml"
-        source, raw = f"{text_name}.toml", resource.read_text(encoding="utf-8")
-    else:
-        path = FsPath(name_or_path)
-        try:
-            raw = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ScenarioError(f"cannot read scenario file {path}: {exc.strerror or exc}") from exc
-        source = str(path)
-    try:
-        data = tomllib.loads(raw)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: invalid TOML: {exc}") from exc
-    return scenario_from_dict(data, source)

@@ -1,0 +1,159 @@
+"""Validated scenario values: frozen dataclasses, the scenario kinds and their state/action/loop names.
+
+Angles are held in radians (``_rad``); every other field names its unit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from hil.control.actuation import ActuatorMap
+from hil.control.pid import PidGains
+from hil.guidance.los import LosGains
+from hil.guidance.paths import Helix, LinearRamp, TimedPath
+
+Point = tuple[float, float, float]
+KINDS = ("waypoint", "depth", "path")
+STATE_NAMES = {
+    "waypoint": ("e_psi", "e_theta", "e_u", "e_z"),
+    "depth": ("e_psi", "e_theta", "e_u", "e_z"),
+    "path": ("e_mu", "e_upsilon", "e_chi", "e_psi", "e_theta"),
+}
+"""Policy-state names each kind's guidance provides (``WaypointReference``/``LosReference.errors``)."""
+ACTION_NAMES = ("propeller_rpm", "rudder_rad", "elevator_rad", "thrust_n", "pitch_moment_nm", "yaw_moment_nm")
+REQUIRED_LOOPS = {
+    "waypoint": ("speed", "heading", "pitch"),
+    "depth": ("speed", "heading", "pitch", "depth"),
+    "path": ("speed", "elevation", "azimuth"),
+}
+
+
+class ScenarioError(ValueError):
+    """A scenario file is missing, unreadable, or has a bad, missing, unknown or inconsistent value."""
+
+
+@dataclass(frozen=True)
+class StartSpec:
+    """Initial state: eta = [x, y, z, phi, theta, psi] (m, rad), nu (m/s, rad/s), position variance (m^2)."""
+
+    eta: tuple[float, ...]
+    nu: tuple[float, ...]
+    position_variance_m2: float
+
+
+@dataclass(frozen=True)
+class WaypointSpec:
+    """Test targets (m), desired surge (m/s), switch/stop radii (m), optional depth to hold (m)."""
+
+    targets_m: tuple[Point, ...]
+    desired_surge_m_s: float
+    switch_radius_m: float
+    stop_radius_m: float
+    hold_depth_m: float | None
+
+
+@dataclass(frozen=True)
+class PathSpec:
+    """The path-tracking reference: a helix with a linear ramp w(t), over ``duration_s`` (s)."""
+
+    helix: Helix
+    ramp: LinearRamp
+    duration_s: float
+
+    def timed_path(self) -> TimedPath:
+        """The helix with its time law."""
+        return TimedPath(self.helix, self.ramp)
+
+
+@dataclass(frozen=True)
+class LosSpec:
+    """LOS gains and the cap on the desired speed (m/s)."""
+
+    gains: LosGains
+    max_speed_m_s: float
+
+
+@dataclass(frozen=True)
+class TrainingSpec:
+    """Learning episodes: length (s) and, for waypoint kinds, the training targets (m)."""
+
+    duration_s: float
+    targets_m: tuple[Point, ...]
+
+
+@dataclass(frozen=True)
+class EnvelopeSpec:
+    """Safety envelope limits (m, rad, s); ``max_heading_change_rad`` bounds |psi(t) - psi(0)| unwrapped."""
+
+    max_depth_m: float
+    max_pitch_rad: float
+    max_roll_rad: float
+    max_heading_change_rad: float
+    geofence_min_m: Point
+    geofence_max_m: Point
+    max_duration_s: float
+
+    def contains(self, p: Point) -> bool:
+        """True when p lies inside the geofence box."""
+        return all(lo <= v <= hi for lo, v, hi in zip(self.geofence_min_m, p, self.geofence_max_m))
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """What PILCO learns: state error names, actions and their limits, saturating-cost target and
+    diagonal weights (1/unit^2 of each state), and the sparse-GP size limit (points)."""
+
+    state_names: tuple[str, ...]
+    actions: tuple[str, ...]
+    action_min: tuple[float, ...]
+    action_max: tuple[float, ...]
+    cost_target: tuple[float, ...]
+    cost_weights: tuple[float, ...]
+    sparse_gp_limit: int
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """Baseline PID loops by name, feed-forward coefficients by name, actuator conversion."""
+
+    loops: Mapping[str, PidGains]
+    feedforward: Mapping[str, float]
+    actuators: ActuatorMap
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One validated scenario. ``waypoints`` is set for kinds waypoint/depth, ``path``/``los`` for path."""
+
+    name: str
+    kind: str
+    description: str
+    source: str
+    control_rate_hz: float
+    noise_variance: float
+    start: StartSpec
+    training: TrainingSpec
+    envelope: EnvelopeSpec
+    policy: PolicySpec
+    controller: ControllerSpec
+    waypoints: WaypointSpec | None = None
+    path: PathSpec | None = None
+    los: LosSpec | None = None
+
+    @property
+    def dt_s(self) -> float:
+        """Control period 1 / control_rate_hz, s."""
+        return 1.0 / self.control_rate_hz
+
+    def targets(self, phase: str = "test") -> tuple[Point, ...]:
+        """Targets of ``phase`` ("test" or "train"); empty for a path scenario.
+
+        Raises:
+            ScenarioError: an unknown phase.
+        """
+        if phase not in ("test", "train"):
+            raise ScenarioError(f"phase must be 'test' or 'train', got {phase!r}")
+        if self.waypoints is None:
+            return ()
+        return self.training.targets_m if phase == "train" else self.waypoints.targets_m
