@@ -10,6 +10,7 @@ from typing import Any
 
 import click
 from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from firmware_iface.link import Link
@@ -153,19 +154,34 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
     flyer = SilFlyer(url, scenario, envelope) if split_url(url)[0] == "sil" else FieldFlyer(url, scenario, envelope)
     console = Console()
     metric = None
+    progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                        console=console, transient=True)
+    bar = progress.add_task("learning dives", total=max_episodes, completed=len(state.episodes))
 
     def on_episode(row: dict[str, Any]) -> None:
+        progress.advance(bar)
         console.print(_table([row], metric or "metric"))
 
-    hooks = CampaignHooks(on_episode=on_episode, on_stage=lambda text: console.log(text),
-                          confirm=lambda prompt: click.confirm(prompt, default=False))
+    def on_stage(text: str) -> None:
+        progress.update(bar, description=text)
+        console.log(text)
+
+    def confirm(prompt: str) -> bool:
+        progress.stop()
+        try:
+            return click.confirm(prompt, default=False)
+        finally:
+            progress.start()
+
+    hooks = CampaignHooks(on_episode=on_episode, on_stage=on_stage, confirm=confirm)
     campaign = Campaign(state, spec, flyer, hooks, envelope_pitch_rad=envelope.max_pitch_rad,
                         envelope_depth_m=envelope.hard_max_depth_m)
     metric = campaign.metric
     if state.episodes:
         console.log(f"resuming {run_dir}: {len(state.episodes)} episodes, {len(state.trainings)} trainings done")
     try:
-        summary = asyncio.run(campaign.run())
+        with progress:
+            summary = asyncio.run(campaign.run())
     except OperatorDeclined as exc:
         raise click.ClickException(f"{exc}; the vehicle stays disarmed. Re-run the same command to resume.") from None
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
