@@ -1,0 +1,136 @@
+"""Cart-pole swing-up with PILCO (Deisenroth's MATLAB settings): prints trials until success.
+
+    python examples/cartpole.py [--trials 15] [--seed 1] [--maxiter 150]
+
+Settings as in PILCO's ``scenarios/cartPole/settings_cp.m``: dt 0.1 s, horizon 40 (4 s), u_max 10 N,
+x0 ~ N(0, 0.1^2 I), 10 RBF centres, one random episode, cost width 0.25 m on the pole tip, target
+upright (theta = pi), measurement noise std 0.01. State [x, dx, dtheta, theta]; theta is an angle
+(the policy and the model see sin/cos of it). Success: the pole tip stays within 0.2 m of the upright target
+for the last second of an episode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from hil.pilco import GPFitConfig, PilcoConfig, TrialRecord, run_pilco
+
+L_POLE, M_POLE, M_CART, FRICTION, G = 0.5, 0.5, 0.5, 0.1, 9.82
+DT, HORIZON, U_MAX, WIDTH = 0.1, 40, 10.0, 0.25
+
+
+def cartpole_rhs(z: np.ndarray, f: float) -> np.ndarray:
+    """Time derivative of [x, dx, dtheta, theta] under cart force f (N) (MATLAB cartPole/dynamics.m)."""
+    _, dx, dth, th = z
+    s, c = np.sin(th), np.cos(th)
+    m, mc, ell = M_POLE, M_CART, L_POLE
+    ddx = (2 * m * ell * dth**2 * s + 3 * m * G * s * c + 4 * f - 4 * FRICTION * dx) / (4 * (mc + m) - 3 * m * c**2)
+    ddth = (-3 * m * ell * dth**2 * s * c - 6 * (mc + m) * G * s - 6 * (f - FRICTION * dx) * c) / (
+        4 * ell * (m + mc) - 3 * m * ell * c**2
+    )
+    return np.array([dx, ddx, ddth, dth])
+
+
+class CartPole:
+    """Environment: RK4 with zero-order-hold force over dt, noisy observations."""
+
+    def __init__(self, seed: int = 0, noise_std: float = 0.01, substeps: int = 10) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.noise_std = noise_std
+        self.substeps = substeps
+        self.z = np.zeros(4)
+
+    def _observe(self) -> np.ndarray:
+        return self.z + self.noise_std * self.rng.standard_normal(4)
+
+    def reset(self) -> np.ndarray:
+        self.z = 0.1 * self.rng.standard_normal(4)
+        return self._observe()
+
+    def step(self, action: np.ndarray) -> np.ndarray:
+        f = float(np.clip(action[0], -U_MAX, U_MAX))
+        h = DT / self.substeps
+        z = self.z
+        for _ in range(self.substeps):
+            k1 = cartpole_rhs(z, f)
+            k2 = cartpole_rhs(z + 0.5 * h * k1, f)
+            k3 = cartpole_rhs(z + 0.5 * h * k2, f)
+            k4 = cartpole_rhs(z + h * k3, f)
+            z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.z = z
+        return self._observe()
+
+
+def tip_distance(states: np.ndarray) -> np.ndarray:
+    """Distance (m) of the pole tip from its upright position above x = 0."""
+    x, th = states[:, 0], states[:, 3]
+    return np.hypot(x + L_POLE * np.sin(th), L_POLE * (np.cos(th) + 1.0))
+
+
+def config(seed: int = 1, maxiter: int = 100) -> PilcoConfig:
+    """PILCO settings of the swing-up; the cost lives in z = [x, dx, dth, th, sin th, cos th]."""
+    w = np.zeros((6, 6))
+    w[np.ix_([0, 4], [0, 4])] = np.outer([1.0, L_POLE], [1.0, L_POLE])
+    w[5, 5] = L_POLE**2
+    return PilcoConfig(
+        state_dim=4,
+        action_dim=1,
+        horizon=HORIZON,
+        dt=DT,
+        u_max=np.array([U_MAX]),
+        init_mean=np.zeros(4),
+        init_cov=0.1**2 * np.eye(4),
+        cost_target=np.array([0.0, 0.0, 0.0, np.pi]),
+        cost_weights=w / WIDTH**2,
+        angle_indices=(3,),
+        policy_kind="rbf",
+        n_centres=10,
+        policy_lengthscales=np.array([1.0, 1.0, 1.0, 0.7, 0.7]),
+        # FITC above 250 points keeps each policy gradient ~0.5 s (MATLAB: FITC with 300 inducing points)
+        gp=GPFitConfig(restarts=1, maxiter=150, sparse_threshold=250, n_inducing=200),
+        policy_maxiter=maxiter,
+        seed=seed,
+    )
+
+
+def success(states: np.ndarray) -> bool:
+    """The tip stays within 0.2 m of the target over the last second (10 steps)."""
+    return bool(np.all(tip_distance(states[-10:]) < 0.2))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=15)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--maxiter", type=int, default=150)
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+
+    def report(rec: TrialRecord) -> None:
+        assert rec.states is not None
+        d = tip_distance(rec.states)
+        print(
+            f"trial {rec.trial:2d}: data {rec.n_points:4d} ({rec.model_kind}), fit {rec.fit_seconds:5.1f} s, "
+            f"opt {rec.opt.seconds:5.1f} s ({rec.opt.n_evals} evals), predicted cost {rec.opt.value:6.2f}, "
+            f"actual {rec.episode_cost:6.2f}, final tip distance {d[-1]:.3f} m, "
+            f"{'SUCCESS' if success(rec.states) else 'not yet'}  [{time.perf_counter() - t0:.0f} s]",
+            flush=True,
+        )
+
+    learner = run_pilco(
+        CartPole(seed=args.seed), config(args.seed, args.maxiter), args.trials, success=success, callback=report
+    )
+    last = learner.history[-1]
+    ok = last.states is not None and success(last.states)
+    experience = (len(learner.history) + 1) * HORIZON * DT
+    print(
+        f"{'solved' if ok else 'NOT solved'} after {len(learner.history)} trials "
+        f"({experience:.0f} s of experience incl. the random episode), {time.perf_counter() - t0:.0f} s wall"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,189 @@
+"""GP dynamics model: one SE-ARD GP per output, fitted by evidence maximisation (L-BFGS-B)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.optimize as sopt
+
+from hil.pilco._jax import jax, jnp
+from hil.pilco.errors import ConfigError, NonFiniteError
+from hil.pilco.evidence import (
+    Curb,
+    fitc_negative_log_evidence,
+    negative_log_evidence_np,
+    pack_raw,
+    unpack_raw,
+)
+from hil.pilco.kernels import se_ard
+from hil.pilco.linalg import cho_solve_np, cholesky_np
+from hil.pilco.posterior import GPPosterior, predict_np
+from hil.pilco.sparse import fitc_posterior, select_inducing
+
+_fitc_vg = jax.jit(jax.value_and_grad(fitc_negative_log_evidence), static_argnames=("curb",))
+
+
+@dataclass(frozen=True)
+class GPHyperparameters:
+    """Hyperparameters of E GPs on D inputs: lengthscales (E, D), signal_var (E,), noise_var (E,)."""
+
+    lengthscales: np.ndarray
+    signal_var: np.ndarray
+    noise_var: np.ndarray
+
+
+@dataclass(frozen=True)
+class GPFitConfig:
+    """Settings of :func:`fit_gp`.
+
+    ``restarts`` random restarts are run besides the initial point; the best final evidence wins.
+    Above ``sparse_threshold`` points the model is FITC with ``n_inducing`` inducing inputs, and
+    hyperparameters come from the full evidence on ``n_inducing`` points (``sparse_evidence="subset"``,
+    fast) or from the FITC evidence on all points (``"fitc"``).
+    """
+
+    restarts: int = 2
+    maxiter: int = 200
+    curb: Curb = field(default_factory=Curb)
+    sparse_threshold: int = 1000
+    n_inducing: int = 300
+    sparse_evidence: str = "subset"
+    seed: int = 0
+
+
+@dataclass
+class GPModel:
+    """A fitted model: hyperparameters, the posterior for moment matching and the fit record.
+
+    Attributes:
+        kind: "full" or "fitc".
+        restart_values: per output, the final objective value of each restart (index 0: init).
+    """
+
+    hyper: GPHyperparameters
+    posterior: GPPosterior
+    kind: str
+    x: np.ndarray
+    y: np.ndarray
+    restart_values: list[list[float]]
+    seconds: float = 0.0
+
+    def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Latent mean and variance (N, E) at deterministic inputs x (N, D)."""
+        return predict_np(self.posterior, x)
+
+
+def full_posterior(hyper: GPHyperparameters, x: np.ndarray, y: np.ndarray) -> GPPosterior:
+    """Exact posterior: ``beta = (K + sn2 I)^-1 y``, ``inv_k = (K + sn2 I)^-1`` via Cholesky.
+
+    Raises:
+        NotPositiveDefiniteError: the Gram matrix is not positive definite even with jitter.
+    """
+    e, n = hyper.lengthscales.shape[0], x.shape[0]
+    beta = np.empty((e, n))
+    inv_k = np.empty((e, n, n))
+    for a in range(e):
+        k = se_ard(x, x, hyper.lengthscales[a], float(hyper.signal_var[a]), xp=np)
+        chol = cholesky_np(k + float(hyper.noise_var[a]) * np.eye(n), what=f"GP Gram matrix (output {a})")
+        beta[a] = cho_solve_np(chol, y[:, a])
+        inv_k[a] = cho_solve_np(chol, np.eye(n))
+    return GPPosterior(x.copy(), beta, inv_k, hyper.lengthscales.copy(), hyper.signal_var.copy())
+
+
+def initial_hyperparameters(x: np.ndarray, y: np.ndarray, curb: Curb) -> GPHyperparameters:
+    """Heuristic start: lengthscale = input std, sf2 = var(y), sn2 = var(y) / 100 (above the floor)."""
+    std = np.maximum(x.std(0), 1e-6)
+    var = np.maximum(y.var(0), 10 * curb.noise_floor)
+    e = y.shape[1]
+    return GPHyperparameters(np.tile(std, (e, 1)), var.copy(), np.maximum(var / 100.0, 2.0 * curb.noise_floor))
+
+
+def _minimise(
+    vg: Callable[[np.ndarray], tuple[float, np.ndarray]], raw0: np.ndarray, maxiter: int
+) -> tuple[np.ndarray, float]:
+    """L-BFGS-B on one output; a non-finite trial point is rejected (huge value) rather than used."""
+
+    def fun(r: np.ndarray) -> tuple[float, np.ndarray]:
+        f, g = vg(r)
+        f, g = float(f), np.asarray(g, dtype=np.float64)
+        if not (np.isfinite(f) and np.all(np.isfinite(g))):
+            return 1e300, np.zeros_like(r)
+        return f, g
+
+    res = sopt.minimize(fun, raw0, jac=True, method="L-BFGS-B", options={"maxiter": maxiter})
+    return np.asarray(res.x), float(res.fun)
+
+
+def _objective(
+    cfg: GPFitConfig, x: np.ndarray, y: np.ndarray, z: np.ndarray | None, input_std: np.ndarray
+) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
+    """Value-and-gradient of one output's objective: FITC evidence (JAX) or full evidence (LAPACK)."""
+    if z is not None:
+        xa, ya, za, sa = jnp.asarray(x), jnp.asarray(y), jnp.asarray(z), jnp.asarray(input_std)
+        return lambda r: _fitc_vg(jnp.asarray(r), xa, ya, za, sa, curb=cfg.curb)
+    return lambda r: negative_log_evidence_np(r, x, y, input_std, cfg.curb)
+
+
+def fit_gp(
+    x: np.ndarray,
+    y: np.ndarray,
+    *,
+    config: GPFitConfig | None = None,
+    init: GPHyperparameters | None = None,
+) -> GPModel:
+    """Fit E independent SE-ARD GPs to targets y (n, E) at inputs x (n, D).
+
+    Args:
+        init: warm start (e.g. the previous trial's hyperparameters); the heuristic start is used
+            otherwise. Random restarts perturb the heuristic start by N(0, 1) in log space.
+    Raises:
+        ConfigError: shapes disagree or there are fewer than 2 points.
+        NonFiniteError: every restart of some output ended non-finite.
+        NotPositiveDefiniteError: the final Gram matrix cannot be factorised.
+    """
+    cfg = config or GPFitConfig()
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if x.ndim != 2 or y.ndim != 2 or x.shape[0] != y.shape[0] or x.shape[0] < 2:
+        raise ConfigError(f"fit_gp needs x (n, D) and y (n, E) with n >= 2, got {x.shape} and {y.shape}")
+    if cfg.sparse_evidence not in ("subset", "fitc"):
+        raise ConfigError(f"sparse_evidence must be 'subset' or 'fitc', got {cfg.sparse_evidence!r}")
+    t0 = time.perf_counter()
+    n, d = x.shape
+    e = y.shape[1]
+    curb = cfg.curb
+    rng = np.random.default_rng(cfg.seed)
+    sparse = n > cfg.sparse_threshold
+    z = select_inducing(x, cfg.n_inducing, seed=cfg.seed) if sparse else None
+    input_std = np.maximum(x.std(0), 1e-6)
+    xs, ys, zs = x, y, None
+    if sparse and cfg.sparse_evidence == "fitc":
+        zs = z
+    elif sparse:  # hyperparameters from a subset: full evidence at O(m^3) instead of FITC at O(n m^2)
+        idx = rng.choice(n, size=min(cfg.n_inducing, n), replace=False)
+        xs, ys = x[idx], y[idx]
+
+    heur = initial_hyperparameters(x, y, curb)
+    start = init or heur
+    ls, sf2, sn2 = np.empty((e, d)), np.empty(e), np.empty(e)
+    restart_values: list[list[float]] = []
+    for a in range(e):
+        raw0 = pack_raw(start.lengthscales[a], start.signal_var[a], start.noise_var[a], curb)
+        rawh = pack_raw(heur.lengthscales[a], heur.signal_var[a], heur.noise_var[a], curb)
+        starts = [raw0] + [rawh + rng.normal(0.0, 1.0, rawh.shape) for _ in range(cfg.restarts)]
+        vg = _objective(cfg, xs, ys[:, a], zs, input_std)
+        results = [_minimise(vg, s, cfg.maxiter) for s in starts]
+        values = [f for _, f in results]
+        restart_values.append(values)
+        best = int(np.argmin(values))
+        if not np.isfinite(values[best]) or values[best] >= 1e300:
+            raise NonFiniteError(f"GP fit of output {a}: every restart ended with a non-finite evidence")
+        l_a, s_a, n_a = unpack_raw(jnp.asarray(results[best][0]), curb)
+        ls[a], sf2[a], sn2[a] = np.asarray(l_a), float(s_a), float(n_a)
+
+    hyper = GPHyperparameters(ls, sf2, sn2)
+    post = fitc_posterior(ls, sf2, sn2, x, y, z) if sparse else full_posterior(hyper, x, y)
+    return GPModel(hyper, post, "fitc" if sparse else "full", x, y, restart_values, time.perf_counter() - t0)

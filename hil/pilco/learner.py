@@ -1,0 +1,319 @@
+"""The PILCO loop for any environment: random rollouts, fit the model, optimise the policy, roll out.
+
+    cfg = PilcoConfig(state_dim=4, action_dim=1, horizon=40, u_max=[10.0], init_mean=m0,
+                      init_cov=S0, cost_target=x_goal, cost_weights=W, angle_indices=(3,))
+    learner = PilcoLearner(cfg)
+    learner.collect(env, random=True)           # uniform random actions within u_max
+    for trial in range(10):
+        learner.fit_model()
+        learner.improve_policy()
+        states, actions = learner.collect(env)  # with the new policy
+    learner.save_policy("policy.json")
+
+or ``run_pilco(env, cfg, n_trials=10)``. Without an environment, fill ``learner.dataset`` with
+recorded transitions (``add_episode`` / ``add_transitions``, states already in the policy's state
+vector) and call ``fit_model`` / ``improve_policy`` / ``save_policy``. ``cost_weights`` live in
+``z = [x, sin x_a, cos x_a]`` (just x without angle states).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from hil.pilco.cost import SaturatingCost
+from hil.pilco.dataset import Dataset
+from hil.pilco.errors import ConfigError
+from hil.pilco.gp import GPFitConfig, GPModel, fit_gp
+from hil.pilco.kernels import se_ard
+from hil.pilco.linalg import JITTER
+from hil.pilco.optimise import (
+    PolicyOptResult,
+    evaluate_policy,
+    loop_arrays,
+    optimise_policy,
+    predict_trajectory,
+)
+from hil.pilco.policy import LinearPolicy, Params, RBFPolicy
+from hil.pilco.policy_file import NumpyPolicy, augment, save_policy
+from hil.pilco.posterior import GPPosterior, bucket_size, pad_posterior
+from hil.pilco.propagate import LoopArrays, RolloutSpec
+
+
+class Environment(Protocol):
+    """What the learner needs from a system: a reset to the initial-state distribution and a step."""
+
+    def reset(self) -> np.ndarray:
+        """Start an episode; return the state (D,)."""
+        ...
+
+    def step(self, action: np.ndarray) -> np.ndarray:
+        """Apply action (F,) for one time step; return the next state (D,)."""
+        ...
+
+
+@dataclass
+class PilcoConfig:
+    """Problem and learner settings.
+
+    Attributes:
+        state_dim, action_dim: D, F.  horizon: H steps.  dt: step length in s (recorded only).
+        u_max: (F,) actuator limits (actions in [-u_max, u_max]).
+        init_mean (D,), init_cov (D, D): initial-state distribution.
+        cost_target: (D,) target state; cost_weights: (Dz, Dz) W in z = [x, sin x_a, cos x_a].
+        angle_indices, policy_inputs, dynamics_inputs, discount: see :class:`RolloutSpec`.
+        policy_kind: "rbf" or "linear"; n_centres: RBF centres.
+        gp: GP fit settings (restarts, noise floor, curbs, sparse threshold, inducing points).
+        policy_maxiter: L-BFGS-B iterations per improvement; policy_time_budget: optional wall-clock
+            cap (s) on one improvement.  pad_step: support points are padded to a multiple of this
+            (one compile per bucket).
+    """
+
+    state_dim: int
+    action_dim: int
+    horizon: int
+    u_max: Any
+    init_mean: Any
+    init_cov: Any
+    cost_target: Any
+    cost_weights: Any
+    angle_indices: tuple[int, ...] = ()
+    policy_inputs: tuple[int, ...] | None = None
+    dynamics_inputs: tuple[int, ...] | None = None
+    discount: float = 1.0
+    dt: float | None = None
+    policy_kind: str = "rbf"
+    n_centres: int = 10
+    policy_lengthscales: Any = None
+    gp: GPFitConfig = field(default_factory=GPFitConfig)
+    policy_maxiter: int = 100
+    policy_time_budget: float | None = None
+    pad_step: int = 64
+    seed: int = 0
+
+    def spec(self) -> RolloutSpec:
+        """The static rollout description."""
+        return RolloutSpec(
+            self.state_dim,
+            self.action_dim,
+            self.horizon,
+            tuple(self.angle_indices),
+            self.policy_inputs,
+            self.dynamics_inputs,
+            self.discount,
+        )
+
+    def cost(self) -> SaturatingCost:
+        """The saturating cost in z-space (target state augmented)."""
+        return SaturatingCost(augment(np.asarray(self.cost_target, float), self.angle_indices), self.cost_weights)
+
+
+@dataclass
+class TrialRecord:
+    """One PILCO iteration: model fit, policy improvement, and the episode run with the new policy."""
+
+    trial: int
+    n_points: int
+    model_kind: str
+    fit_seconds: float
+    opt: PolicyOptResult
+    states: np.ndarray | None = None
+    actions: np.ndarray | None = None
+    episode_cost: float | None = None
+
+
+class PilcoLearner:
+    """Holds the dataset, the model and the policy parameters; each method is one PILCO stage."""
+
+    def __init__(self, config: PilcoConfig, dataset: Dataset | None = None) -> None:
+        self.config = config
+        self.spec = config.spec()
+        self.cost = config.cost()
+        self.arrays: LoopArrays = loop_arrays(
+            self.spec,
+            np.asarray(config.u_max, float),
+            np.asarray(config.init_mean, float),
+            np.asarray(config.init_cov, float),
+            self.cost.target,
+            self.cost.weights,
+        )
+        self.dataset = dataset if dataset is not None else Dataset(config.state_dim, config.action_dim)
+        if (self.dataset.state_dim, self.dataset.action_dim) != (config.state_dim, config.action_dim):
+            raise ConfigError("dataset dimensions differ from the config")
+        self.rng = np.random.default_rng(config.seed)
+        dp = self.spec.policy_input_dim
+        if config.policy_kind == "rbf":
+            self.policy: RBFPolicy | LinearPolicy = RBFPolicy(dp, config.action_dim, config.n_centres)
+        elif config.policy_kind == "linear":
+            self.policy = LinearPolicy(dp, config.action_dim)
+        else:
+            raise ConfigError(f"policy_kind must be 'rbf' or 'linear', got {config.policy_kind!r}")
+        mz = augment(np.asarray(config.init_mean, float), config.angle_indices)
+        pin = list(self.spec.policy_inputs)  # type: ignore[arg-type]
+        cz = np.diag(np.full(len(mz), 1e-12))
+        cz[: config.state_dim, : config.state_dim] = np.asarray(config.init_cov, float)
+        kw = {} if config.policy_lengthscales is None else {"lengthscales": config.policy_lengthscales}
+        self.params: Params = self.policy.init_params(
+            self.rng, mz[pin], cz[np.ix_(pin, pin)] + 1e-12 * np.eye(len(pin)), **kw
+        )
+        self.model: GPModel | None = None
+        self.history: list[TrialRecord] = []
+
+    # -- stages ------------------------------------------------------------------------------
+    def numpy_policy(self, metadata: dict[str, Any] | None = None) -> NumpyPolicy:
+        """The current policy as a numpy evaluator (what the control loop runs)."""
+        meta = {"horizon": self.config.horizon, "dt": self.config.dt, **(metadata or {})}
+        return NumpyPolicy(
+            kind=self.config.policy_kind,
+            state_dim=self.config.state_dim,
+            action_dim=self.config.action_dim,
+            angle_indices=self.spec.angle_indices,
+            policy_inputs=tuple(self.spec.policy_inputs),  # type: ignore[arg-type]
+            u_max=np.asarray(self.config.u_max, float),
+            arrays=self.policy.export(self.params),
+            metadata=meta,
+        )
+
+    def set_policy(self, policy: NumpyPolicy) -> None:
+        """Continue from a saved policy (e.g. the previous session's file).
+
+        RBF pseudo-targets are recovered exactly as ``(K_f + noise_var I) beta_f``.
+
+        Raises:
+            ConfigError: the policy's kind or shapes do not match this learner.
+        """
+        same = (policy.kind, policy.state_dim, policy.action_dim, policy.angle_indices, policy.policy_inputs) == (
+            self.config.policy_kind,
+            self.config.state_dim,
+            self.config.action_dim,
+            self.spec.angle_indices,
+            tuple(self.spec.policy_inputs),  # type: ignore[arg-type]
+        )
+        if not same:
+            raise ConfigError("saved policy does not match this learner (kind, dimensions or inputs)")
+        arr = policy.arrays
+        if isinstance(self.policy, LinearPolicy):
+            self.params = {"weights": arr["weights"].copy(), "bias": arr["bias"].copy()}
+            return
+        if arr["centres"].shape[0] != self.policy.n_centres:
+            raise ConfigError(f"saved policy has {arr['centres'].shape[0]} centres, expected {self.policy.n_centres}")
+        c, ls = arr["centres"], arr["lengthscales"]
+        eye = np.eye(c.shape[0])
+        # the same regularised matrix the traced Cholesky factorised (noise plus relative jitter)
+        reg = (1.0 + self.policy.noise_var) * JITTER + self.policy.noise_var
+        targets = np.stack(
+            [(se_ard(c, c, ls[f], 1.0, xp=np) + reg * eye) @ arr["beta"][:, f] for f in range(ls.shape[0])],
+            axis=1,
+        )
+        self.params = {"centres": c.copy(), "targets": targets, "log_lengthscales": np.log(ls)}
+
+    def collect(
+        self, env: Environment, *, random: bool = False, horizon: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Run one episode (random uniform actions if ``random``, else the current policy) and add it.
+
+        Returns:
+            states (H + 1, D), actions (H, F).
+        """
+        h = horizon or self.config.horizon
+        u_max = np.asarray(self.config.u_max, float)
+        pol = None if random else self.numpy_policy()
+        x = np.asarray(env.reset(), float)
+        states, actions = [x], []
+        for _ in range(h):
+            u = self.rng.uniform(-u_max, u_max) if pol is None else pol(x)
+            x = np.asarray(env.step(u), float)
+            states.append(x)
+            actions.append(u)
+        s, a = np.array(states), np.array(actions)
+        self.dataset.add_episode(s, a)
+        return s, a
+
+    def fit_model(self) -> GPModel:
+        """Fit the dynamics GP to the dataset (warm start from the previous fit)."""
+        x, y = self.dataset.model_data(self.spec.angle_indices, self.spec.dynamics_inputs)
+        init = self.model.hyper if self.model is not None else None
+        self.model = fit_gp(x, y, config=self.config.gp, init=init)
+        return self.model
+
+    def _posterior(self) -> GPPosterior:
+        if self.model is None:
+            raise ConfigError("fit_model() must be called before the policy can be evaluated")
+        post = self.model.posterior
+        if self.model.kind == "fitc":  # a fixed number of inducing points: the shape never changes
+            return post
+        return pad_posterior(post, bucket_size(np.shape(post.support)[0], self.config.pad_step))
+
+    def improve_policy(self, maxiter: int | None = None) -> PolicyOptResult:
+        """Optimise the policy on the current model (L-BFGS-B); keeps the best parameters."""
+        res = optimise_policy(
+            self.policy,
+            self.params,
+            self._posterior(),
+            self.spec,
+            self.arrays,
+            maxiter=maxiter or self.config.policy_maxiter,
+            time_budget=self.config.policy_time_budget,
+        )
+        self.params = res.params
+        return res
+
+    def expected_return(self, *, with_grad: bool = False) -> tuple[float, np.ndarray | None]:
+        """Predicted summed expected cost of the current policy (and gradient)."""
+        return evaluate_policy(self.policy, self.params, self._posterior(), self.spec, self.arrays, with_grad=with_grad)
+
+    def predict(self) -> dict[str, np.ndarray]:
+        """Predicted trajectory of the current policy under the model."""
+        return predict_trajectory(self.policy, self.params, self._posterior(), self.spec, self.arrays)
+
+    def save_policy(self, path: str | Path, metadata: dict[str, Any] | None = None) -> str:
+        """Write the current policy file; returns its SHA-256."""
+        return save_policy(path, self.numpy_policy(metadata))
+
+    def episode_cost(self, states: np.ndarray) -> float:
+        """Summed true cost of states x_1..x_H of an episode."""
+        return float(np.sum(self.cost(augment(states[1:], self.spec.angle_indices))))
+
+    def iterate(self, env: Environment | None = None) -> TrialRecord:
+        """Fit, improve, and (with an environment) run and record one episode."""
+        t0 = time.perf_counter()
+        model = self.fit_model()
+        fit_s = time.perf_counter() - t0
+        res = self.improve_policy()
+        rec = TrialRecord(len(self.history) + 1, len(self.dataset), model.kind, fit_s, res)
+        if env is not None:
+            rec.states, rec.actions = self.collect(env)
+            rec.episode_cost = self.episode_cost(rec.states)
+        self.history.append(rec)
+        return rec
+
+
+def run_pilco(
+    env: Environment,
+    config: PilcoConfig,
+    n_trials: int,
+    *,
+    n_random: int = 1,
+    success: Callable[[np.ndarray], bool] | None = None,
+    callback: Callable[[TrialRecord], None] | None = None,
+    dataset: Dataset | None = None,
+) -> PilcoLearner:
+    """The whole loop: ``n_random`` random episodes, then up to ``n_trials`` PILCO iterations.
+
+    Stops early when ``success(states)`` is true for an episode; ``callback`` sees every trial.
+    """
+    learner = PilcoLearner(config, dataset)
+    for _ in range(n_random):
+        learner.collect(env, random=True)
+    for _ in range(n_trials):
+        rec = learner.iterate(env)
+        if callback is not None:
+            callback(rec)
+        if success is not None and rec.states is not None and success(rec.states):
+            break
+    return learner

@@ -1,0 +1,153 @@
+"""Exact moment matching at Gaussian inputs x ~ N(m, S) (Deisenroth 2010, TPAMI 2015).
+
+Every function returns ``(M, V, C)``: output mean, output covariance and ``C = S^-1 cov[x, f]``
+(PILCO's convention; by Stein's lemma ``C = E[df/dx]^T``). ``C`` lets a caller chain through a
+sub-selection p of a larger Gaussian vector z: ``cov[z, f] = cov[z, p] C``, without any inverse.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hil.pilco._gauss_sum import bilinear_gauss, weighted_gauss
+from hil.pilco._jax import jax, jnp
+from hil.pilco.linalg import cho_solve, cholesky, half_logdet
+from hil.pilco.posterior import GPPosterior
+
+Moments = tuple[Any, Any, Any]
+
+
+def variance_weights(post: GPPosterior) -> Any:
+    """(E, n, n) ``beta_a beta_a^T - inv_k_a``: E[f_a^2] and the trace term of V_aa in one weighted sum.
+
+    Constant for a model; a rollout computes it once, outside the time loop.
+    """
+    beta = jnp.asarray(post.beta)
+    return beta[:, :, None] * beta[:, None, :] - jnp.asarray(post.inv_k)
+
+
+def gp_moments(post: GPPosterior, m: Any, s: Any, *, latent_variance: bool = True, weights: Any = None) -> Moments:
+    """Predictive moments of E GPs at x ~ N(m, S).
+
+    Args:
+        post: posterior with n support points in D dims (``inv_k`` may be None iff not latent).
+        m: (D,) input mean.  s: (D, D) input covariance (PSD).
+        latent_variance: add ``sf2 - tr(inv_k Q)`` (a probabilistic GP); False for the RBF policy.
+        weights: precomputed :func:`variance_weights` (else computed here).
+    Returns:
+        M (E,), V (E, E), C (D, E).
+    """
+    x, beta, ls, sf2 = (jnp.asarray(a) for a in (post.support, post.beta, post.lengthscales, post.signal_var))
+    e, d = ls.shape
+    nu = x - m
+    iell = 1.0 / ls
+    eye = jnp.eye(d)
+
+    def mean_one(il: Any, b: Any, sf: Any) -> tuple[Any, Any]:
+        # (S + Lambda)^-1 = L^-1/2 (L^-1/2 S L^-1/2 + I)^-1 L^-1/2 keeps the solve well scaled
+        chol = cholesky(il[:, None] * s * il[None, :] + eye)
+        # solve against the D x D identity, then one (n, D) matmul: XLA's CPU triangular solve with
+        # n right-hand sides is ~30x slower than this
+        t = (nu * il) @ cho_solve(chol, eye) * il
+        q = sf * jnp.exp(-0.5 * jnp.sum(nu * t, 1) - half_logdet(chol))
+        bq = b * q
+        return jnp.sum(bq), t.T @ bq
+
+    mean, c_t = jax.vmap(mean_one)(iell, beta, sf2)
+
+    ii = nu[None] * (iell**2)[:, None, :]  # (E, n, D): Lambda_a^-1 nu_i
+    logk = jnp.log(sf2)[:, None] - 0.5 * jnp.sum(nu[None] * ii, -1)  # (E, n): log k_a(x_i, m)
+
+    def q_terms(il_a: Any, il_b: Any, ii_a: Any, ii_b: Any, lk_a: Any, lk_b: Any) -> tuple[Any, Any, Any]:
+        # log Q_ij = qa_i + qb_j + za_i . ii_b_j. R = S (La^-1 + Lb^-1) + I and
+        # R^-1 S = S - S G (G S G + I)^-1 G S with G = diag(sqrt(.)): symmetric, Cholesky-only;
+        # |R| = |G S G + I| goes into qa.
+        g = jnp.sqrt(il_a**2 + il_b**2)
+        chol = cholesky(g[:, None] * s * g[None, :] + eye)
+        sg = s * g[None, :]
+        t = s - sg @ cho_solve(chol, sg.T)
+        za, zb = ii_a @ t, ii_b @ t
+        qa = lk_a + 0.5 * jnp.sum(za * ii_a, 1) - half_logdet(chol)
+        qb = lk_b + 0.5 * jnp.sum(zb * ii_b, 1)
+        return qa, qb, za
+
+    def diag_pair(il: Any, ii_a: Any, lk: Any, w: Any) -> Any:
+        qa, qb, za = q_terms(il, il, ii_a, ii_a, lk, lk)
+        if latent_variance:  # w = beta beta^T - inv_k: E[f_a^2] and the trace term in one sum
+            return weighted_gauss(w, qa, qb, za, ii_a)
+        return bilinear_gauss(w, w, qa, qb, za, ii_a)
+
+    if latent_variance:
+        w_diag = variance_weights(post) if weights is None else weights
+    else:
+        w_diag = beta
+    # vmap over pairs: an unrolled loop ran 7 % faster but compiled 50 % slower
+    ee_d = jax.vmap(diag_pair)(iell, ii, logk, w_diag)
+    cov = jnp.diag(ee_d)
+    if e > 1:  # symmetric E^2 term: only the E(E-1)/2 pairs a < b are computed
+        ia, ib = np.triu_indices(e, 1)
+
+        def off_pair(il_a: Any, il_b: Any, ii_a: Any, ii_b: Any, lk_a: Any, lk_b: Any, b_a: Any, b_b: Any) -> Any:
+            qa, qb, za = q_terms(il_a, il_b, ii_a, ii_b, lk_a, lk_b)
+            return bilinear_gauss(b_a, b_b, qa, qb, za, ii_b)
+
+        ee_o = jax.vmap(off_pair)(iell[ia], iell[ib], ii[ia], ii[ib], logk[ia], logk[ib], beta[ia], beta[ib])
+        cov = cov.at[ia, ib].set(ee_o).at[ib, ia].set(ee_o)
+    cov = cov - jnp.outer(mean, mean)
+    if latent_variance:
+        cov = cov + jnp.diag(sf2)
+    return mean, 0.5 * (cov + cov.T), c_t.T
+
+
+#: Compiled :func:`gp_moments` (probabilistic GP), for host-side callers and tests.
+gp_moments_jit = jax.jit(gp_moments, static_argnames=("latent_variance",))
+
+
+def sin_moments(m: Any, s: Any, idx: Any, phase: Any, amp: Any) -> Moments:
+    """Moments of ``y_k = amp_k sin(x_{idx_k} + phase_k)`` at x ~ N(m, S) (gSin / gTrig).
+
+    Args:
+        m: (D,), s: (D, D); idx: (K,) int indices (repeats allowed); phase, amp: (K,).
+    Returns:
+        M (K,), V (K, K), C (D, K).
+    """
+    idx = np.asarray(idx)
+    mi = m[idx] + phase
+    si = s[idx][:, idx]
+    sd = jnp.diag(si)
+    ed = jnp.exp(-0.5 * sd)
+    mean = amp * ed * jnp.sin(mi)
+    ssum = sd[:, None] + sd[None, :]
+    e_minus = jnp.exp(-0.5 * (ssum - 2.0 * si)) * jnp.cos(mi[:, None] - mi[None, :])
+    e_plus = jnp.exp(-0.5 * (ssum + 2.0 * si)) * jnp.cos(mi[:, None] + mi[None, :])
+    cov = jnp.outer(amp, amp) * 0.5 * (e_minus - e_plus) - jnp.outer(mean, mean)
+    k = idx.shape[0]
+    c = jnp.zeros((m.shape[0], k)).at[idx, np.arange(k)].set(amp * ed * jnp.cos(mi))
+    return mean, 0.5 * (cov + cov.T), c
+
+
+def squash_moments(m: Any, s: Any, u_max: Any) -> Moments:
+    """Sine saturation ``u = u_max sin(x)`` of an (F,) Gaussian (gSin)."""
+    f = m.shape[0]
+    return sin_moments(m, s, np.arange(f), jnp.zeros(f), u_max)
+
+
+def trig_moments(m: Any, s: Any, angle_idx: tuple[int, ...]) -> Moments:
+    """Moments of ``[sin x_a..., cos x_a...]`` for the angle indices (gTrig); cos x = sin(x + pi/2)."""
+    k = len(angle_idx)
+    idx = np.asarray(tuple(angle_idx) * 2)
+    phase = jnp.asarray(np.r_[np.zeros(k), np.full(k, np.pi / 2)])
+    return sin_moments(m, s, idx, phase, jnp.ones(2 * k))
+
+
+def augment_moments(m: Any, s: Any, angle_idx: tuple[int, ...]) -> tuple[Any, Any]:
+    """Joint Gaussian of ``z = [x, sin x_a, cos x_a]`` (D + 2k); ``z = x`` without angles."""
+    if not angle_idx:
+        return m, s
+    mt, vt, ct = trig_moments(m, s, angle_idx)
+    cross = s @ ct
+    mz = jnp.concatenate([m, mt])
+    sz = jnp.block([[s, cross], [cross.T, vt]])
+    return mz, sz

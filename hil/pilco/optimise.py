@@ -1,0 +1,175 @@
+"""Policy improvement: scipy L-BFGS-B on the expected return, JAX value-and-gradient (jit once per shape)."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.optimize as sopt
+
+from hil.pilco._jax import jax, jnp
+from hil.pilco.errors import ConfigError
+from hil.pilco.linalg import check_finite, check_pd_np
+from hil.pilco.policy import Params, Policy
+from hil.pilco.posterior import GPPosterior
+from hil.pilco.propagate import LoopArrays, RolloutSpec, expected_return, trajectory
+
+
+def _flat_return(flat: Any, post: GPPosterior, arr: LoopArrays, *, policy: Policy, spec: RolloutSpec) -> Any:
+    return expected_return(policy, spec, policy.unflatten(flat), post, arr)
+
+
+# Module-level jit: the cache key is (policy, spec, array shapes), so a new model with the same
+# (padded) shapes reuses the compiled code.
+return_and_grad = jax.jit(jax.value_and_grad(_flat_return), static_argnames=("policy", "spec"))
+_trajectory = jax.jit(
+    lambda flat, post, arr, *, policy, spec: trajectory(policy, spec, policy.unflatten(flat), post, arr),
+    static_argnames=("policy", "spec"),
+)
+
+
+@dataclass
+class PolicyOptResult:
+    """Outcome of :func:`optimise_policy`: best params, its expected return and the run record."""
+
+    params: Params
+    value: float
+    initial_value: float
+    n_evals: int
+    n_rejected: int
+    seconds: float
+    message: str
+
+
+def loop_arrays(
+    spec: RolloutSpec,
+    u_max: np.ndarray,
+    init_mean: np.ndarray,
+    init_cov: np.ndarray,
+    cost_target: np.ndarray,
+    cost_weights: np.ndarray,
+) -> LoopArrays:
+    """Validate shapes and the initial covariance, and convert to JAX arrays.
+
+    Raises:
+        ConfigError: a shape does not match the spec.
+        NotPositiveDefiniteError: ``init_cov`` is not positive definite.
+    """
+    d, f, dz = spec.state_dim, spec.action_dim, spec.z_dim
+    shapes = {
+        "u_max": (np.shape(u_max), (f,)),
+        "init_mean": (np.shape(init_mean), (d,)),
+        "init_cov": (np.shape(init_cov), (d, d)),
+        "cost_target": (np.shape(cost_target), (dz,)),
+        "cost_weights": (np.shape(cost_weights), (dz, dz)),
+    }
+    for name, (got, want) in shapes.items():
+        if got != want:
+            raise ConfigError(f"{name} has shape {got}, expected {want}")
+    cov = check_pd_np(init_cov, what="initial state covariance")
+    return LoopArrays(*(jnp.asarray(a, dtype=jnp.float64) for a in (u_max, init_mean, cov, cost_target, cost_weights)))
+
+
+def _check_model(post: GPPosterior, spec: RolloutSpec) -> None:
+    if post.n_outputs != spec.state_dim or post.input_dim != spec.model_input_dim:
+        raise ConfigError(
+            f"dynamics model maps {post.input_dim} -> {post.n_outputs}, the spec needs "
+            f"{spec.model_input_dim} -> {spec.state_dim}"
+        )
+
+
+def evaluate_policy(
+    policy: Policy, params: Params, post: GPPosterior, spec: RolloutSpec, arr: LoopArrays, *, with_grad: bool = False
+) -> tuple[float, np.ndarray | None]:
+    """Expected return (and its gradient w.r.t. the flat params) under the model.
+
+    Raises:
+        NonFiniteError: the return or the gradient is NaN/inf.
+    """
+    _check_model(post, spec)
+    flat = jnp.asarray(policy.flatten(params))
+    # always the value-and-grad function: one compiled program per shape serves evaluation and
+    # optimisation (a separate forward-only compile costs more than the gradient it saves)
+    v, g = return_and_grad(flat, post, arr, policy=policy, spec=spec)
+    check_finite(v, what="expected return")
+    if not with_grad:
+        return float(v), None
+    check_finite(g, what="gradient of the expected return")
+    return float(v), np.asarray(g)
+
+
+def predict_trajectory(
+    policy: Policy, params: Params, post: GPPosterior, spec: RolloutSpec, arr: LoopArrays
+) -> dict[str, np.ndarray]:
+    """Numpy version of :func:`hil.pilco.propagate.trajectory`, checked finite.
+
+    Raises:
+        NonFiniteError: a predicted moment is NaN/inf.
+    """
+    _check_model(post, spec)
+    out = _trajectory(jnp.asarray(policy.flatten(params)), post, arr, policy=policy, spec=spec)
+    res = {k: np.asarray(v) for k, v in out.items()}
+    for k, v in res.items():
+        check_finite(v, what=f"predicted {k}")
+    return res
+
+
+def optimise_policy(
+    policy: Policy,
+    params: Params,
+    post: GPPosterior,
+    spec: RolloutSpec,
+    arr: LoopArrays,
+    *,
+    maxiter: int = 100,
+    time_budget: float | None = None,
+) -> PolicyOptResult:
+    """Minimise the expected return with L-BFGS-B from ``params``; the best point seen is returned.
+
+    A trial point whose value or gradient is not finite is rejected (the line search backs off) and
+    counted in ``n_rejected``. ``time_budget`` (s) stops after the iteration that exceeds it.
+
+    Raises:
+        NonFiniteError: the starting point itself gives a non-finite return or gradient.
+    """
+    _check_model(post, spec)
+    t0 = time.perf_counter()
+    x0 = policy.flatten(params)
+    v0, g0 = evaluate_policy(policy, params, post, spec, arr, with_grad=True)
+    best = {"f": v0, "x": x0.copy()}
+    counts = {"evals": 1, "rejected": 0}
+
+    def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
+        if np.array_equal(x, x0):  # L-BFGS-B starts where the check above already evaluated
+            return v0, g0  # type: ignore[return-value]
+        counts["evals"] += 1
+        v, g = return_and_grad(jnp.asarray(x), post, arr, policy=policy, spec=spec)
+        v, g = float(v), np.asarray(g, dtype=np.float64)
+        if not (np.isfinite(v) and np.all(np.isfinite(g))):
+            counts["rejected"] += 1
+            return best["f"] + 1e6, np.zeros_like(x)
+        if v < best["f"]:
+            best["f"], best["x"] = v, x.copy()
+        return v, g
+
+    def stop_on_budget(_: Any) -> None:
+        if time_budget is not None and time.perf_counter() - t0 > time_budget:
+            raise StopIteration
+
+    res = sopt.minimize(fun, x0, jac=True, method="L-BFGS-B", options={"maxiter": maxiter}, callback=stop_on_budget)
+    if counts["rejected"]:
+        warnings.warn(
+            f"policy optimisation rejected {counts['rejected']} non-finite trial points", RuntimeWarning, stacklevel=2
+        )
+    return PolicyOptResult(
+        policy.unflatten(best["x"]),
+        best["f"],
+        v0,
+        counts["evals"],
+        counts["rejected"],
+        time.perf_counter() - t0,
+        str(res.message),
+    )

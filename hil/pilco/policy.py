@@ -1,0 +1,138 @@
+"""Policies: an RBF network (a deterministic GP) and a linear map, both before the sine squash.
+
+A policy object is a small hashable description (shapes only, usable as a ``jit`` static
+argument); its trainable parameters are a dict of arrays, flattened in a fixed key order.
+Unsquashed output ``u0``; the applied action is ``u_max * sin(u0)`` (see :func:`action_moments`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hil.pilco._jax import jax, jnp
+from hil.pilco.kernels import se_ard
+from hil.pilco.linalg import cho_solve, cholesky
+from hil.pilco.moments import Moments, gp_moments, squash_moments
+from hil.pilco.posterior import GPPosterior
+
+Params = dict[str, Any]
+
+
+class _FlatParams:
+    """Fixed-order flattening of a params dict (keys and shapes from ``param_shapes``)."""
+
+    def param_shapes(self) -> dict[str, tuple[int, ...]]:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    @property
+    def n_params(self) -> int:
+        """Length of the flat parameter vector."""
+        return int(sum(np.prod(s) for s in self.param_shapes().values()))
+
+    def flatten(self, params: Params) -> np.ndarray:
+        """Params dict -> (n_params,) float64 vector."""
+        return np.concatenate([np.asarray(params[k], dtype=np.float64).ravel() for k in self.param_shapes()])
+
+    def unflatten(self, flat: Any) -> Params:
+        """(n_params,) vector (numpy or traced) -> params dict."""
+        out, i = {}, 0
+        for k, shape in self.param_shapes().items():
+            size = int(np.prod(shape))
+            out[k] = flat[i : i + size].reshape(shape)
+            i += size
+        return out
+
+
+@dataclass(frozen=True)
+class RBFPolicy(_FlatParams):
+    """``u0_f(x) = sum_i beta_fi exp(-0.5 |(x - c_i) / l_f|^2)``, beta from pseudo-targets (MATLAB congp).
+
+    ``beta_f = (K_f + noise_var I)^-1 t_f`` with unit signal variance; parameters are the centres
+    (N, Dp), pseudo-targets (N, F) and log lengthscales (F, Dp).
+    """
+
+    input_dim: int
+    action_dim: int
+    n_centres: int = 10
+    noise_var: float = 1e-4
+
+    def param_shapes(self) -> dict[str, tuple[int, ...]]:
+        """Shapes of the trainable arrays."""
+        n, d, f = self.n_centres, self.input_dim, self.action_dim
+        return {"centres": (n, d), "targets": (n, f), "log_lengthscales": (f, d)}
+
+    def init_params(
+        self, rng: np.random.Generator, mean: np.ndarray, cov: np.ndarray, lengthscales: np.ndarray | None = None
+    ) -> Params:
+        """Centres ~ N(mean, cov), targets ~ 0.1 N(0, 1) (MATLAB PILCO), lengthscales 1 unless given."""
+        c = rng.multivariate_normal(np.asarray(mean, float), np.asarray(cov, float), size=self.n_centres)
+        ls = np.ones(self.input_dim) if lengthscales is None else np.asarray(lengthscales, float)
+        return {
+            "centres": c,
+            "targets": 0.1 * rng.standard_normal((self.n_centres, self.action_dim)),
+            "log_lengthscales": np.tile(np.log(ls), (self.action_dim, 1)),
+        }
+
+    def posterior(self, params: Params) -> GPPosterior:
+        """The deterministic-GP form (traced): support = centres, beta (F, N), no inv_k."""
+        c = params["centres"]
+        ls = jnp.exp(params["log_lengthscales"])
+        eye = jnp.eye(self.n_centres)
+
+        def beta_one(l_f: Any, t_f: Any) -> Any:
+            return cho_solve(cholesky(se_ard(c, c, l_f, 1.0) + self.noise_var * eye), t_f)
+
+        beta = jax.vmap(beta_one)(ls, params["targets"].T)
+        return GPPosterior(c, beta, None, ls, jnp.ones(self.action_dim))
+
+    def moments(self, params: Params, m: Any, s: Any) -> Moments:
+        """Unsquashed M (F,), V (F, F), C (Dp, F) at x ~ N(m, S)."""
+        return gp_moments(self.posterior(params), m, s, latent_variance=False)
+
+    def export(self, params: Params) -> dict[str, np.ndarray]:
+        """Arrays the numpy evaluator needs: centres (N, Dp), beta (N, F), lengthscales (F, Dp)."""
+        post = self.posterior({k: jnp.asarray(v) for k, v in params.items()})
+        return {
+            "centres": np.asarray(post.support),
+            "beta": np.asarray(post.beta).T,
+            "lengthscales": np.asarray(post.lengthscales),
+        }
+
+
+@dataclass(frozen=True)
+class LinearPolicy(_FlatParams):
+    """``u0 = W x + b`` with W (F, Dp) and b (F,)."""
+
+    input_dim: int
+    action_dim: int
+
+    def param_shapes(self) -> dict[str, tuple[int, ...]]:
+        """Shapes of the trainable arrays."""
+        return {"weights": (self.action_dim, self.input_dim), "bias": (self.action_dim,)}
+
+    def init_params(self, rng: np.random.Generator, mean: np.ndarray, cov: np.ndarray, **_: Any) -> Params:
+        """Small random weights (0.1 N(0, 1) / sqrt(Dp)), zero bias."""
+        w = 0.1 * rng.standard_normal((self.action_dim, self.input_dim)) / np.sqrt(self.input_dim)
+        return {"weights": w, "bias": np.zeros(self.action_dim)}
+
+    def moments(self, params: Params, m: Any, s: Any) -> Moments:
+        """Exact linear-Gaussian moments: ``W m + b``, ``W S W^T``, ``C = W^T``."""
+        w = params["weights"]
+        return w @ m + params["bias"], w @ s @ w.T, w.T
+
+    def export(self, params: Params) -> dict[str, np.ndarray]:
+        """Arrays the numpy evaluator needs: weights (F, Dp), bias (F,)."""
+        return {"weights": np.asarray(params["weights"], float), "bias": np.asarray(params["bias"], float)}
+
+
+Policy = RBFPolicy | LinearPolicy
+
+
+def action_moments(policy: Policy, params: Params, m: Any, s: Any, u_max: Any) -> Moments:
+    """Moments of the squashed action ``u_max sin(pi(x))`` at x ~ N(m, S): M (F,), V (F, F), C (Dp, F)."""
+    m0, v0, c0 = policy.moments(params, m, s)
+    mu, vu, cu = squash_moments(m0, v0, u_max)
+    return mu, vu, c0 @ cu

@@ -1,0 +1,221 @@
+"""Policy file (versioned, SHA-256 hashed JSON) and its numpy evaluator for the control loop.
+
+Imports only numpy, json and hashlib (and the dependency-free error module): the control loop can
+load and run a trained policy without JAX. Floats are written with Python's shortest round-trip
+repr, so a saved policy evaluates bit-for-bit like the exported arrays.
+
+File layout::
+
+    {"format": "mullaya-pilco-policy", "version": 1, "kind": "rbf" | "linear",
+     "state_dim": D, "action_dim": F, "angle_indices": [...], "policy_inputs": [...],
+     "u_max": [F floats], "arrays": {...}, "metadata": {...}, "sha256": "<hex of the rest>"}
+
+Arrays: rbf: centres (N, Dp), beta (N, F), lengthscales (F, Dp); linear: weights (F, Dp), bias (F,).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hil.pilco.errors import (
+    ConfigError,
+    PolicyFileFormatError,
+    PolicyFileHashError,
+    PolicyFileVersionError,
+)
+
+FORMAT = "mullaya-pilco-policy"
+VERSION = 1
+_REQUIRED = (
+    "format",
+    "version",
+    "kind",
+    "state_dim",
+    "action_dim",
+    "angle_indices",
+    "policy_inputs",
+    "u_max",
+    "arrays",
+    "metadata",
+    "sha256",
+)
+_ARRAYS = {"rbf": ("centres", "beta", "lengthscales"), "linear": ("weights", "bias")}
+
+
+def augment(x: np.ndarray, angle_indices: tuple[int, ...] | list[int]) -> np.ndarray:
+    """``z = [x, sin x_a, cos x_a]`` for states x (..., D); ``z = x`` without angles."""
+    x = np.asarray(x, dtype=np.float64)
+    if len(angle_indices) == 0:
+        return x
+    a = x[..., list(angle_indices)]
+    return np.concatenate([x, np.sin(a), np.cos(a)], axis=-1)
+
+
+@dataclass(frozen=True)
+class NumpyPolicy:
+    """A trained policy as plain arrays; ``policy(state) -> action`` within ``[-u_max, u_max]``."""
+
+    kind: str
+    state_dim: int
+    action_dim: int
+    angle_indices: tuple[int, ...]
+    policy_inputs: tuple[int, ...]
+    u_max: np.ndarray
+    arrays: dict[str, np.ndarray]
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    def unsquashed(self, state: np.ndarray) -> np.ndarray:
+        """Policy output before the sine squash, (F,) for a state (D,) or (N, F) for (N, D)."""
+        x = np.asarray(state, dtype=np.float64)
+        if x.shape[-1] != self.state_dim or x.ndim > 2:
+            raise ConfigError(f"policy expects states of dimension {self.state_dim}, got shape {x.shape}")
+        p = augment(x, self.angle_indices)[..., list(self.policy_inputs)]
+        if self.kind == "linear":
+            return p @ self.arrays["weights"].T + self.arrays["bias"]
+        c, beta, ls = self.arrays["centres"], self.arrays["beta"], self.arrays["lengthscales"]
+        p2 = np.atleast_2d(p)
+        out = np.empty((p2.shape[0], self.action_dim))
+        for f in range(self.action_dim):  # F is small; each output is one (M, N) BLAS distance matrix
+            a, b = p2 / ls[f], c / ls[f]
+            d2 = np.sum(a * a, 1)[:, None] + np.sum(b * b, 1)[None, :] - 2.0 * a @ b.T
+            out[:, f] = np.exp(-0.5 * np.maximum(d2, 0.0)) @ beta[:, f]
+        return out if p.ndim == 2 else out[0]
+
+    def __call__(self, state: np.ndarray) -> np.ndarray:
+        """Action ``u_max * sin(pi(z))`` (F,) for a state (D,) (also vectorised over (N, D)).
+
+        Raises:
+            ConfigError: the state has the wrong dimension or is not finite.
+        """
+        if not np.all(np.isfinite(state)):
+            raise ConfigError("policy input state is not finite")
+        return self.u_max * np.sin(self.unsquashed(state))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON document (with its hash)."""
+        body = {
+            "format": FORMAT,
+            "version": VERSION,
+            "kind": self.kind,
+            "state_dim": self.state_dim,
+            "action_dim": self.action_dim,
+            "angle_indices": list(self.angle_indices),
+            "policy_inputs": list(self.policy_inputs),
+            "u_max": self.u_max.tolist(),
+            "arrays": {k: v.tolist() for k, v in self.arrays.items()},
+            "metadata": self.metadata,
+        }
+        body["sha256"] = content_hash(body)
+        return body
+
+
+def content_hash(doc: dict[str, Any]) -> str:
+    """SHA-256 of the canonical JSON (sorted keys, compact) of ``doc`` without its ``sha256`` key."""
+    body = {k: v for k, v in doc.items() if k != "sha256"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _validate(p: NumpyPolicy) -> None:
+    if p.kind not in _ARRAYS:
+        raise PolicyFileFormatError(f"unknown policy kind {p.kind!r} (expected one of {sorted(_ARRAYS)})")
+    missing = [k for k in _ARRAYS[p.kind] if k not in p.arrays]
+    if missing:
+        raise PolicyFileFormatError(f"{p.kind} policy lacks arrays {missing}")
+    d, f, dz = p.state_dim, p.action_dim, p.state_dim + 2 * len(p.angle_indices)
+    if any(not 0 <= a < d for a in p.angle_indices) or any(not 0 <= i < dz for i in p.policy_inputs):
+        raise PolicyFileFormatError(f"angle_indices/policy_inputs out of range for state_dim {d}")
+    dp = len(p.policy_inputs)
+    arr = p.arrays
+    if p.kind == "rbf":
+        n = arr["centres"].shape[0] if arr["centres"].ndim == 2 else -1
+        want = {"centres": (n, dp), "beta": (n, f), "lengthscales": (f, dp)}
+    else:
+        want = {"weights": (f, dp), "bias": (f,)}
+    want["u_max"] = (f,)
+    for name, shape in want.items():
+        a = p.u_max if name == "u_max" else arr[name]
+        if a.shape != shape:
+            raise PolicyFileFormatError(f"array {name!r} has shape {a.shape}, expected {shape}")
+        if not np.all(np.isfinite(a)):
+            raise PolicyFileFormatError(f"array {name!r} holds NaN or inf")
+    if p.kind == "rbf" and np.any(arr["lengthscales"] <= 0):
+        raise PolicyFileFormatError("lengthscales must be positive")
+    if np.any(p.u_max <= 0):
+        raise PolicyFileFormatError("u_max must be positive")
+
+
+def policy_from_dict(doc: Any) -> NumpyPolicy:
+    """Check format, version, keys, hash and shapes of a parsed document; build the policy.
+
+    Raises:
+        PolicyFileVersionError, PolicyFileFormatError, PolicyFileHashError.
+    """
+    if not isinstance(doc, dict):
+        raise PolicyFileFormatError("policy file must hold a JSON object")
+    if doc.get("format") != FORMAT:
+        raise PolicyFileVersionError(f"not a policy file: format {doc.get('format')!r}, expected {FORMAT!r}")
+    if doc.get("version") != VERSION:
+        raise PolicyFileVersionError(
+            f"policy file version {doc.get('version')!r} is not supported (this reader: {VERSION})"
+        )
+    missing = [k for k in _REQUIRED if k not in doc]
+    if missing:
+        raise PolicyFileFormatError(f"policy file lacks keys {missing}")
+    try:
+        actual = content_hash(doc)
+    except (TypeError, ValueError) as exc:
+        raise PolicyFileFormatError(f"policy file content cannot be hashed: {exc}") from exc
+    if actual != doc["sha256"]:
+        raise PolicyFileHashError(f"policy file hash mismatch: recorded {doc['sha256']!r}, content {actual!r}")
+    try:
+        arrays = {k: np.asarray(v, dtype=np.float64) for k, v in dict(doc["arrays"]).items()}
+        return NumpyPolicy(
+            kind=str(doc["kind"]),
+            state_dim=int(doc["state_dim"]),
+            action_dim=int(doc["action_dim"]),
+            angle_indices=tuple(int(a) for a in doc["angle_indices"]),
+            policy_inputs=tuple(int(i) for i in doc["policy_inputs"]),
+            u_max=np.asarray(doc["u_max"], dtype=np.float64),
+            arrays=arrays,
+            metadata=dict(doc["metadata"]),
+        )
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, PolicyFileFormatError):
+            raise
+        raise PolicyFileFormatError(f"policy file has a malformed field: {exc}") from exc
+
+
+def save_policy(path: str | Path, policy: NumpyPolicy) -> str:
+    """Write ``policy`` as JSON (atomically: temp file then rename); return its SHA-256."""
+    doc = policy.to_dict()
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(doc, sort_keys=True, indent=1, allow_nan=False), encoding="utf-8")
+    tmp.replace(path)
+    return str(doc["sha256"])
+
+
+def load_policy(path: str | Path) -> NumpyPolicy:
+    """Read and verify a policy file.
+
+    Raises:
+        PolicyFileFormatError: unreadable, not JSON, missing keys, wrong shapes.
+        PolicyFileVersionError: other format or version.
+        PolicyFileHashError: content does not match its hash.
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+        doc = json.loads(text)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PolicyFileFormatError(f"cannot read policy file {str(path)!r}: {exc}") from exc
+    return policy_from_dict(doc)

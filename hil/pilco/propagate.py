@@ -1,0 +1,138 @@
+"""Long-horizon moment propagation of the closed loop (state -> policy -> GP), with lax.scan.
+
+One step (PILCO's ``propagate``): the state x ~ N(m, S) is augmented to z = [x, sin x_a, cos x_a];
+the policy sees z[policy_inputs]; the squashed action joins z; the GP sees
+[z[dynamics_inputs], u] and predicts the state difference; x' = x + delta with the cross-covariance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from hil.pilco._jax import jax, jnp
+from hil.pilco.cost import saturating_cost_moments
+from hil.pilco.errors import ConfigError
+from hil.pilco.moments import augment_moments, gp_moments, variance_weights
+from hil.pilco.policy import Params, Policy, action_moments
+from hil.pilco.posterior import GPPosterior
+
+
+@dataclass(frozen=True)
+class RolloutSpec:
+    """Static description of the closed loop (hashable: a ``jit`` static argument).
+
+    Attributes:
+        state_dim: D.  horizon: H steps.  action_dim: F.
+        angle_indices: states also given to policy/model/cost as sin and cos.
+        policy_inputs, dynamics_inputs: indices into z = [x, sin x_a, cos x_a] (D + 2k); default:
+            the non-angle states and all sin/cos (the raw angles are left out, as in MATLAB PILCO).
+        discount: gamma of the summed expected cost.
+    """
+
+    state_dim: int
+    action_dim: int
+    horizon: int
+    angle_indices: tuple[int, ...] = ()
+    policy_inputs: tuple[int, ...] | None = None
+    dynamics_inputs: tuple[int, ...] | None = None
+    discount: float = 1.0
+
+    def __post_init__(self) -> None:
+        d, k = self.state_dim, len(self.angle_indices)
+        if any(not 0 <= a < d for a in self.angle_indices) or len(set(self.angle_indices)) != k:
+            raise ConfigError(f"angle_indices {self.angle_indices} must be distinct states in [0, {d})")
+        default = tuple(i for i in range(d) if i not in self.angle_indices) + tuple(range(d, d + 2 * k))
+        for name in ("policy_inputs", "dynamics_inputs"):
+            idx = getattr(self, name)
+            idx = default if idx is None else tuple(int(i) for i in idx)
+            if not idx or any(not 0 <= i < d + 2 * k for i in idx):
+                raise ConfigError(f"{name} {idx} must index z of dimension {d + 2 * k}")
+            object.__setattr__(self, name, idx)
+        object.__setattr__(self, "angle_indices", tuple(int(a) for a in self.angle_indices))
+        if self.horizon < 1:
+            raise ConfigError("horizon must be >= 1")
+
+    @property
+    def z_dim(self) -> int:
+        """Dimension of the augmented state (cost space)."""
+        return self.state_dim + 2 * len(self.angle_indices)
+
+    @property
+    def model_input_dim(self) -> int:
+        """Input dimension of the dynamics GP: len(dynamics_inputs) + F."""
+        return len(self.dynamics_inputs) + self.action_dim  # type: ignore[arg-type]
+
+    @property
+    def policy_input_dim(self) -> int:
+        """Input dimension of the policy."""
+        return len(self.policy_inputs)  # type: ignore[arg-type]
+
+
+class LoopArrays(NamedTuple):
+    """Array inputs of a rollout: u_max (F,), init mean (D,), init cov (D, D), cost target (Dz,), W (Dz, Dz)."""
+
+    u_max: Any
+    init_mean: Any
+    init_cov: Any
+    cost_target: Any
+    cost_weights: Any
+
+
+def step_moments(
+    policy: Policy,
+    spec: RolloutSpec,
+    params: Params,
+    post: GPPosterior,
+    u_max: Any,
+    m: Any,
+    s: Any,
+    weights: Any = None,
+) -> tuple[Any, Any, Any, Any]:
+    """One closed-loop step: returns next mean (D,), next cov (D, D), action mean (F,), action cov (F, F).
+
+    ``weights``: the model's :func:`~hil.pilco.moments.variance_weights`, hoisted out of the time loop.
+    """
+    d = spec.state_dim
+    pi = np.asarray(spec.policy_inputs)
+    mz, sz = augment_moments(m, s, spec.angle_indices)
+    mu, su, cu = action_moments(policy, params, mz[pi], sz[np.ix_(pi, pi)], u_max)
+    czu = sz[:, pi] @ cu
+    my = jnp.concatenate([mz, mu])
+    sy = jnp.block([[sz, czu], [czu.T, su]])
+    din = np.r_[np.asarray(spec.dynamics_inputs), spec.z_dim + np.arange(spec.action_dim)]
+    md, sd, cd = gp_moments(post, my[din], sy[np.ix_(din, din)], weights=weights)
+    cxd = sy[:d, din] @ cd
+    s_next = s + sd + cxd + cxd.T
+    return m + md, 0.5 * (s_next + s_next.T), mu, su
+
+
+def _scan(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, arr: LoopArrays) -> Any:
+    weights = variance_weights(post)
+
+    def body(carry: tuple[Any, Any], _: Any) -> tuple[tuple[Any, Any], Any]:
+        m, s = carry
+        m2, s2, mu, su = step_moments(policy, spec, params, post, arr.u_max, m, s, weights)
+        mz, sz = augment_moments(m2, s2, spec.angle_indices)
+        c_mean, c_var = saturating_cost_moments(mz, sz, arr.cost_target, arr.cost_weights)
+        return (m2, s2), (m2, s2, mu, su, c_mean, c_var)
+
+    # remat: the backward pass recomputes each step from the carried (m, S), so memory stays O(H D^2)
+    # plus one step's working set, whatever the horizon
+    _, out = jax.lax.scan(jax.checkpoint(body), (arr.init_mean, arr.init_cov), None, length=spec.horizon)
+    return out
+
+
+def expected_return(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, arr: LoopArrays) -> Any:
+    """``sum_{t=1..H} gamma^(t-1) E[c(x_t)]`` (scalar, traced)."""
+    costs = _scan(policy, spec, params, post, arr)[4]
+    return jnp.sum(spec.discount ** jnp.arange(spec.horizon) * costs)
+
+
+def trajectory(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, arr: LoopArrays) -> dict[str, Any]:
+    """Predicted trajectory (traced): state means (H, D), covs (H, D, D) of x_1..x_H, action
+    means (H, F) / covs (H, F, F) of u_0..u_{H-1}, cost mean and variance (H,)."""
+    m, s, mu, su, cm, cv = _scan(policy, spec, params, post, arr)
+    return {"state_mean": m, "state_cov": s, "action_mean": mu, "action_cov": su, "cost_mean": cm, "cost_var": cv}

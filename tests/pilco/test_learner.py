@@ -1,0 +1,99 @@
+"""The generic loop on a tiny system, from an environment and from recorded transitions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from hil.pilco.dataset import Dataset
+from hil.pilco.gp import GPFitConfig
+from hil.pilco.learner import PilcoConfig, PilcoLearner, run_pilco
+from hil.pilco.policy_file import load_policy
+
+
+class PointMass:
+    """x = [position, velocity], u = force; drive to position 1. Linear, so a few trials suffice."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.x = np.zeros(2)
+
+    def reset(self) -> np.ndarray:
+        self.x = np.array([0.0, 0.0]) + 0.05 * self.rng.standard_normal(2)
+        return self.x.copy()
+
+    def step(self, action: np.ndarray) -> np.ndarray:
+        p, v = self.x
+        self.x = np.array([p + 0.2 * v, 0.8 * v + 0.3 * float(action[0])])
+        return self.x.copy()
+
+
+def _config(**kw) -> PilcoConfig:
+    return PilcoConfig(
+        state_dim=2,
+        action_dim=1,
+        horizon=10,
+        u_max=np.array([1.0]),
+        init_mean=np.zeros(2),
+        init_cov=0.05**2 * np.eye(2),
+        cost_target=np.array([1.0, 0.0]),
+        cost_weights=np.diag([4.0, 0.0]),
+        policy_kind="linear",
+        gp=GPFitConfig(restarts=0, maxiter=60),
+        policy_maxiter=25,
+        **kw,
+    )
+
+
+def test_run_pilco_improves_the_real_cost(tmp_path: Path) -> None:
+    learner = run_pilco(PointMass(1), _config(), n_trials=2, n_random=1)
+    random_cost = learner.episode_cost(np.vstack([np.zeros(2), learner.dataset.states[1:10]]))
+    last = learner.history[-1]
+    assert last.episode_cost is not None and last.episode_cost < 0.8 * random_cost
+    assert last.opt.value < last.opt.initial_value
+    digest = learner.save_policy(tmp_path / "pol.json", {"scenario": "point mass"})
+    pol = load_policy(tmp_path / "pol.json")
+    assert pol.metadata["scenario"] == "point mass" and len(digest) == 64
+    x = np.array([0.3, -0.1])
+    np.testing.assert_allclose(pol(x), learner.numpy_policy()(x))
+
+
+def test_learning_from_recorded_transitions_only() -> None:
+    env, rng = PointMass(2), np.random.default_rng(3)
+    ds = Dataset(2, 1)
+    x = env.reset()
+    xs, us, xn = [], [], []
+    for _ in range(30):
+        u = rng.uniform(-1, 1, 1)
+        xs.append(x), us.append(u)
+        x = env.step(u)
+        xn.append(x)
+    ds.add_transitions(np.array(xs), np.array(us), np.array(xn))  # e.g. a logged dive
+    learner = PilcoLearner(_config(), dataset=ds)
+    learner.fit_model()
+    before, _ = learner.expected_return()
+    res = learner.improve_policy()
+    assert res.value < before
+
+
+def test_continue_from_a_saved_policy(tmp_path: Path) -> None:
+    cfg = PilcoConfig(
+        state_dim=2,
+        action_dim=1,
+        horizon=5,
+        u_max=np.array([2.0]),
+        init_mean=np.zeros(2),
+        init_cov=0.1 * np.eye(2),
+        cost_target=np.zeros(2),
+        cost_weights=np.eye(2),
+        n_centres=4,
+        seed=5,
+    )
+    first = PilcoLearner(cfg)
+    first.save_policy(tmp_path / "p.json")
+    second = PilcoLearner(PilcoConfig(**{**cfg.__dict__, "seed": 6}))
+    x = np.array([0.2, -0.4])
+    assert not np.allclose(second.numpy_policy()(x), first.numpy_policy()(x))
+    second.set_policy(load_policy(tmp_path / "p.json"))
+    np.testing.assert_allclose(second.numpy_policy()(x), first.numpy_policy()(x), rtol=1e-8)

@@ -1,0 +1,90 @@
+"""Moment matching against Monte Carlo (>= 1e5 samples): GP, squashing, trig augmentation."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hil.pilco._jax import jax, jnp
+from hil.pilco.moments import (
+    augment_moments,
+    gp_moments_jit,
+    sin_moments,
+    squash_moments,
+    trig_moments,
+)
+from hil.pilco.posterior import predict_np
+
+from .conftest import check_moments_mc, random_spd
+
+N_MC = 200_000
+
+
+def _np(*arrs: object) -> list[np.ndarray]:
+    return [np.asarray(a) for a in arrs]
+
+
+def test_gp_moments_match_monte_carlo(toy_posterior) -> None:
+    rng = np.random.default_rng(0)
+    m = np.array([0.3, -0.2, 0.1])
+    s = random_spd(rng, 3, 0.5)
+    mean, cov, c = _np(*gp_moments_jit(toy_posterior, jnp.asarray(m), jnp.asarray(s)))
+    x = rng.multivariate_normal(m, s, size=N_MC)
+    mu, var = predict_np(toy_posterior, x)
+    check_moments_mc(x, m, mu, mean, cov, c, s, "GP", extra_var=var)
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+
+
+def test_gp_moments_at_deterministic_input_equal_prediction(toy_posterior) -> None:
+    m = np.array([0.1, 0.4, -0.3])
+    mean, cov, _ = _np(*gp_moments_jit(toy_posterior, jnp.asarray(m), jnp.zeros((3, 3))))
+    mu, var = predict_np(toy_posterior, m[None])
+    np.testing.assert_allclose(mean, mu[0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.diag(cov), var[0], rtol=1e-6, atol=1e-10)
+
+
+def test_squash_moments_match_monte_carlo() -> None:
+    rng = np.random.default_rng(1)
+    m = np.array([0.5, -1.2, 2.0])
+    s = random_spd(rng, 3, 0.8)
+    u_max = np.array([2.0, 0.5, 10.0])
+    mean, cov, c = _np(*jax.jit(squash_moments)(jnp.asarray(m), jnp.asarray(s), jnp.asarray(u_max)))
+    x = rng.multivariate_normal(m, s, size=N_MC)
+    check_moments_mc(x, m, u_max * np.sin(x), mean, cov, c, s, "gSin")
+
+
+def test_trig_moments_match_monte_carlo() -> None:
+    rng = np.random.default_rng(2)
+    m = np.array([0.2, 2.5, -0.7, 1.0])
+    s = random_spd(rng, 4, 0.6)
+    ang = (1, 3)
+    mean, cov, c = _np(*jax.jit(trig_moments, static_argnums=2)(jnp.asarray(m), jnp.asarray(s), ang))
+    x = rng.multivariate_normal(m, s, size=N_MC)
+    f = np.hstack([np.sin(x[:, ang]), np.cos(x[:, ang])])
+    check_moments_mc(x, m, f, mean, cov, c, s, "gTrig")
+
+
+def test_augment_joint_is_consistent() -> None:
+    rng = np.random.default_rng(3)
+    m, s = np.array([0.1, 1.0]), random_spd(rng, 2, 0.4)
+    mz, sz = _np(*jax.jit(augment_moments, static_argnums=2)(jnp.asarray(m), jnp.asarray(s), (1,)))
+    x = rng.multivariate_normal(m, s, size=N_MC)
+    z = np.hstack([x, np.sin(x[:, [1]]), np.cos(x[:, [1]])])
+    from .conftest import mc_close
+
+    mc_close(z, mz, "augmented mean")
+    dz = z - mz
+    mc_close(dz[:, :, None] * dz[:, None, :], sz, "augmented covariance")
+    assert np.linalg.eigvalsh(sz)[0] > -1e-12
+
+
+def test_sin_moments_with_repeated_index_and_phase() -> None:
+    rng = np.random.default_rng(4)
+    m, s = np.array([0.7, -0.4]), random_spd(rng, 2, 0.7)
+    idx, phase, amp = np.array([0, 0, 1]), np.array([0.0, 0.3, -1.0]), np.array([1.0, 2.0, 0.5])
+    mean, cov, c = _np(
+        *jax.jit(sin_moments, static_argnums=2)(
+            jnp.asarray(m), jnp.asarray(s), tuple(idx), jnp.asarray(phase), jnp.asarray(amp)
+        )
+    )
+    x = rng.multivariate_normal(m, s, size=N_MC)
+    check_moments_mc(x, m, amp * np.sin(x[:, idx] + phase), mean, cov, c, s, "sin")

@@ -1,0 +1,136 @@
+"""Closed-loop propagation: deterministic limit, Monte Carlo comparison, gradients vs finite differences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hil.pilco._jax import jnp
+from hil.pilco.errors import ConfigError, NonFiniteError, NotPositiveDefiniteError
+from hil.pilco.gp import GPHyperparameters, full_posterior
+from hil.pilco.moments import gp_moments_jit
+from hil.pilco.optimise import (
+    evaluate_policy,
+    loop_arrays,
+    optimise_policy,
+    predict_trajectory,
+)
+from hil.pilco.policy import RBFPolicy
+from hil.pilco.policy_file import NumpyPolicy, augment
+from hil.pilco.posterior import GPPosterior, pad_posterior, predict_np
+from hil.pilco.propagate import RolloutSpec
+
+# a 2-state system whose second state is an angle: z = [x0, x1, sin x1, cos x1], policy and model
+# see [x0, sin x1, cos x1]; one action
+SPEC = RolloutSpec(state_dim=2, action_dim=1, horizon=6, angle_indices=(1,))
+U_MAX = np.array([1.5])
+POLICY = RBFPolicy(input_dim=3, action_dim=1, n_centres=4)
+
+
+def _model() -> GPPosterior:
+    rng = np.random.default_rng(30)
+    x = rng.standard_normal((25, 2))
+    u = rng.uniform(-1.5, 1.5, (25, 1))
+    inputs = np.hstack([augment(x, (1,))[:, [0, 2, 3]], u])
+    dx = np.c_[0.1 * x[:, 0] + 0.2 * u[:, 0], 0.3 * np.sin(x[:, 1]) - 0.1 * u[:, 0]]
+    hyp = GPHyperparameters(np.full((2, 4), 1.5), np.array([0.1, 0.1]), np.array([1e-4, 1e-4]))
+    return full_posterior(hyp, inputs, dx)
+
+
+def _params(seed: int = 31) -> dict:
+    rng = np.random.default_rng(seed)
+    p = POLICY.init_params(rng, np.zeros(3), np.eye(3))
+    p["targets"] = rng.standard_normal((4, 1))
+    return p
+
+
+def _arrays(s0: np.ndarray, spec: RolloutSpec = SPEC):
+    w = np.diag([1.0, 0.0, 0.5, 0.5])
+    return loop_arrays(spec, U_MAX, np.array([0.2, 0.5]), s0, augment(np.array([0.0, np.pi]), (1,)), w)
+
+
+def _numpy_policy(params: dict) -> NumpyPolicy:
+    return NumpyPolicy("rbf", 2, 1, (1,), SPEC.policy_inputs, U_MAX, POLICY.export(params))
+
+
+def test_small_variance_equals_deterministic_step() -> None:
+    """From an (almost) known state the first step is exact: action, mean and the GP variance."""
+    post, params = _model(), _params()
+    traj = predict_trajectory(POLICY, params, post, SPEC, _arrays(1e-12 * np.eye(2)))
+    x = np.array([0.2, 0.5])
+    u = _numpy_policy(params)(x)
+    np.testing.assert_allclose(traj["action_mean"][0], u, atol=1e-9)
+    mean, var = predict_np(post, np.hstack([augment(x, (1,))[[0, 2, 3]], u])[None])
+    np.testing.assert_allclose(traj["state_mean"][0], x + mean[0], atol=1e-9)
+    np.testing.assert_allclose(np.diag(traj["state_cov"][0]), var[0], rtol=1e-5, atol=1e-12)
+
+
+def test_propagation_close_to_monte_carlo() -> None:
+    post, params = _model(), _params()
+    s0 = np.diag([0.05, 0.1])
+    traj = predict_trajectory(POLICY, params, post, SPEC, _arrays(s0))
+    rng = np.random.default_rng(32)
+    n = 100_000
+    x = rng.multivariate_normal([0.2, 0.5], s0, size=n)
+    pol = _numpy_policy(params)
+    for t in range(3):
+        u = pol(x)
+        mean, var = predict_np(post, np.hstack([augment(x, (1,))[:, [0, 2, 3]], u]))
+        x = x + mean + np.sqrt(np.maximum(var, 0)) * rng.standard_normal(mean.shape)
+        # moment matching is exact per stage but approximate over the loop (non-Gaussian x_t):
+        # means within 5 % of the spread, covariances within 10 %
+        sd = x.std(0)
+        np.testing.assert_allclose(traj["state_mean"][t], x.mean(0), atol=0.05 * sd.max())
+        np.testing.assert_allclose(traj["state_cov"][t], np.cov(x.T), atol=0.1 * sd.max() ** 2)
+
+
+def test_return_gradient_matches_finite_differences() -> None:
+    post, params = _model(), _params()
+    arr = _arrays(np.diag([0.05, 0.1]))
+    v, g = evaluate_policy(POLICY, params, post, SPEC, arr, with_grad=True)
+    flat = POLICY.flatten(params)
+    rng = np.random.default_rng(33)
+    eps = 1e-6
+    for _ in range(3):  # directional derivatives along random directions cover every parameter
+        d = rng.standard_normal(flat.size)
+        vp, _ = evaluate_policy(POLICY, POLICY.unflatten(flat + eps * d), post, SPEC, arr)
+        vm, _ = evaluate_policy(POLICY, POLICY.unflatten(flat - eps * d), post, SPEC, arr)
+        assert g @ d == pytest.approx((vp - vm) / (2 * eps), rel=1e-6, abs=1e-8)
+
+
+def test_padding_does_not_change_the_moments() -> None:
+    post = _model()
+    m, s = jnp.asarray([0.1, 0.9, 0.4, 0.3]), jnp.asarray(np.diag([0.05, 0.02, 0.02, 0.1]))
+    plain = gp_moments_jit(post, m, s)
+    padded = gp_moments_jit(pad_posterior(post, 32), m, s)
+    for a, b in zip(plain, padded, strict=True):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-12, atol=1e-14)
+
+
+def test_optimiser_reduces_the_expected_return() -> None:
+    post = _model()
+    arr = _arrays(np.diag([0.05, 0.1]))
+    res = optimise_policy(POLICY, _params(34), post, SPEC, arr, maxiter=8)
+    assert res.value < res.initial_value and res.n_rejected == 0 and res.n_evals >= 8
+    v, _ = evaluate_policy(POLICY, res.params, post, SPEC, arr)
+    assert v == pytest.approx(res.value)
+    quick = optimise_policy(POLICY, _params(34), post, SPEC, arr, maxiter=50, time_budget=0.0)
+    assert quick.n_evals < res.n_evals  # stopped after the first iteration
+
+
+def test_bad_matrices_raise_specific_errors() -> None:
+    post, params = _model(), _params()
+    with pytest.raises(NotPositiveDefiniteError, match="initial state covariance"):
+        _arrays(np.array([[1.0, 2.0], [2.0, 1.0]]))
+    broken = post._replace(inv_k=np.asarray(post.inv_k).copy())
+    broken.inv_k[0, 0, 0] = np.nan  # an injected corrupt model matrix
+    with pytest.raises(NonFiniteError, match="expected return"):
+        evaluate_policy(POLICY, params, broken, SPEC, _arrays(np.diag([0.05, 0.1])))
+    with pytest.raises(ConfigError, match="dynamics model"):
+        evaluate_policy(
+            POLICY,
+            params,
+            post._replace(lengthscales=np.ones((3, 4)), signal_var=np.ones(3)),
+            SPEC,
+            _arrays(np.diag([0.05, 0.1])),
+        )

@@ -1,0 +1,78 @@
+"""FITC: equal to the full GP when inducing = training inputs, close with fewer, exact moments."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hil.pilco._jax import jnp
+from hil.pilco.gp import GPFitConfig, GPHyperparameters, fit_gp, full_posterior
+from hil.pilco.moments import gp_moments_jit
+from hil.pilco.posterior import predict_np
+from hil.pilco.sparse import fitc_posterior, select_inducing
+
+from .conftest import check_moments_mc, random_spd, toy_data
+
+HYP = GPHyperparameters(np.array([[1.0, 1.4], [0.8, 2.0]]), np.array([1.0, 0.6]), np.array([1e-2, 5e-3]))
+
+
+def test_fitc_with_all_points_equals_full_gp() -> None:
+    rng = np.random.default_rng(20)
+    x, y = toy_data(rng, 40, 2, 2)
+    full = full_posterior(HYP, x, y)
+    fitc = fitc_posterior(HYP.lengthscales, HYP.signal_var, HYP.noise_var, x, y, x)
+    xt = rng.standard_normal((50, 2))
+    (mf, vf), (ms, vs) = predict_np(full, xt), predict_np(fitc, xt)
+    np.testing.assert_allclose(ms, mf, atol=1e-7)
+    np.testing.assert_allclose(vs, vf, atol=1e-7)
+
+
+def test_fitc_close_to_full_gp_on_small_data() -> None:
+    rng = np.random.default_rng(21)
+    x, y = toy_data(rng, 200, 2, 2)
+    full = full_posterior(HYP, x, y)
+    z = select_inducing(x, 60, seed=0)
+    fitc = fitc_posterior(HYP.lengthscales, HYP.signal_var, HYP.noise_var, x, y, z)
+    xt = rng.standard_normal((100, 2)) * 0.8
+    (mf, vf), (ms, vs) = predict_np(full, xt), predict_np(fitc, xt)
+    # measured: RMS 0.2 %, max 2 % of std(y); max variance gap 0.018 (60 of 200 points)
+    assert np.sqrt(np.mean((ms - mf) ** 2)) < 0.01 * np.std(y)
+    assert np.max(np.abs(ms - mf)) < 0.05 * np.std(y)
+    assert np.max(np.abs(vs - vf)) < 0.05 * HYP.signal_var.max()
+    m, s = np.array([0.2, -0.1]), 0.3 * np.eye(2)
+    mom_f = gp_moments_jit(full, jnp.asarray(m), jnp.asarray(s))
+    mom_s = gp_moments_jit(fitc, jnp.asarray(m), jnp.asarray(s))
+    np.testing.assert_allclose(np.asarray(mom_s[0]), np.asarray(mom_f[0]), atol=0.02)
+    np.testing.assert_allclose(np.asarray(mom_s[1]), np.asarray(mom_f[1]), atol=0.02)
+
+
+def test_fitc_moments_match_monte_carlo() -> None:
+    rng = np.random.default_rng(22)
+    x, y = toy_data(rng, 120, 2, 2)
+    fitc = fitc_posterior(HYP.lengthscales, HYP.signal_var, HYP.noise_var, x, y, select_inducing(x, 15, seed=1))
+    m, s = np.array([0.1, 0.3]), random_spd(rng, 2, 0.6)
+    mean, cov, c = (np.asarray(a) for a in gp_moments_jit(fitc, jnp.asarray(m), jnp.asarray(s)))
+    xs = rng.multivariate_normal(m, s, size=200_000)
+    mu, var = predict_np(fitc, xs)
+    assert np.all(var > 0)
+    check_moments_mc(xs, m, mu, mean, cov, c, s, "FITC", extra_var=var)
+
+
+def test_fit_switches_to_fitc_above_threshold() -> None:
+    rng = np.random.default_rng(23)
+    x, y = toy_data(rng, 90, 2, 1)
+    small = fit_gp(x[:60], y[:60], config=GPFitConfig(restarts=0, sparse_threshold=80, n_inducing=30))
+    big = fit_gp(x, y, config=GPFitConfig(restarts=0, sparse_threshold=80, n_inducing=30))
+    big_ev = fit_gp(x, y, config=GPFitConfig(restarts=0, sparse_threshold=80, n_inducing=30, sparse_evidence="fitc"))
+    assert small.kind == "full" and big.kind == "fitc" and big_ev.kind == "fitc"
+    assert big.posterior.support.shape == (30, 2)
+    xt = rng.standard_normal((30, 2))
+    for model in (big, big_ev):
+        assert np.sqrt(np.mean((model.predict(xt)[0] - small.predict(xt)[0]) ** 2)) < 0.1
+
+
+def test_select_inducing_spreads_points() -> None:
+    rng = np.random.default_rng(24)
+    x = np.vstack([rng.normal(0, 0.1, (500, 2)), rng.normal(5, 0.1, (20, 2))])  # small far cluster
+    z = select_inducing(x, 10, seed=0)
+    assert z.shape == (10, 2) and np.any(z[:, 0] > 4)  # the far cluster is covered
+    assert len({tuple(r) for r in z}) == 10
