@@ -134,7 +134,7 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
 @click.option("--stop-on-success/--all-episodes", default=False, show_default=True)
 @click.option("--breach-threshold", type=float, default=0.2, show_default=True,
               help="Predicted breach probability above which a policy is penalised, then refused.")
-@click.option("--policy-iterations", "policy_maxiter", type=int, default=60, show_default=True, help="L-BFGS-B iterations per training.")
+@click.option("--policy-iterations", "policy_maxiter", type=int, default=40, show_default=True, help="L-BFGS-B iterations per training.")
 @click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
 @click.option("--yes", is_flag=True, help="Do not ask before each dive (SIL, CI).")
 @one_line_errors

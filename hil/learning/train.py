@@ -58,8 +58,15 @@ class TrainReport:
         return dict(self.__dict__)
 
 
+POLICY_TIME_BUDGET_S = 40.0
+"""Wall-clock budget of one policy optimisation, s (the issue's target is 60 s per training iteration)."""
+
+N_INDUCING = 200
+"""Inducing points of the FITC model above the scenario's sparse limit (the bench: 23 s per iteration at 5 Hz)."""
+
+
 def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, *, seed: int,
-                 policy_maxiter: int = 60, n_centres: int = 10, weights: tuple[float, ...] | None = None) -> PilcoConfig:
+                 policy_maxiter: int = 40, n_centres: int = 10, weights: tuple[float, ...] | None = None) -> PilcoConfig:
     """The PILCO settings for a scenario (sparse above the scenario's limit)."""
     return PilcoConfig(
         state_dim=spec.state_dim, action_dim=spec.action_dim, horizon=spec.horizon,
@@ -67,7 +74,8 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         cost_target=np.asarray(spec.cost_target, float),
         cost_weights=np.diag(np.asarray(weights if weights is not None else spec.cost_weights, float)),
         dt=spec.dt_s, policy_kind="rbf", n_centres=n_centres, policy_maxiter=policy_maxiter, seed=seed,
-        gp=GPFitConfig(restarts=1, sparse_threshold=spec.sparse_limit, n_inducing=min(300, spec.sparse_limit), seed=seed),
+        policy_time_budget=POLICY_TIME_BUDGET_S,
+        gp=GPFitConfig(restarts=1, sparse_threshold=spec.sparse_limit, n_inducing=min(N_INDUCING, spec.sparse_limit), seed=seed),
     )  # fmt: skip
 
 
@@ -116,7 +124,7 @@ def train_policy(
     previous_hyper: GPHyperparameters | None = None,
     limits: list[BreachLimit] | None = None,
     breach_threshold: float = 0.05,
-    policy_maxiter: int = 60,
+    policy_maxiter: int = 40,
 ) -> tuple[PilcoLearner, TrainReport]:
     """Fit the GP on all transitions, optimise the policy (warm start), predict cost and breach risk.
 
