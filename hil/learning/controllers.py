@@ -27,11 +27,13 @@ class FeatureController:
         self.phase = phase
         self.guidance = make_guidance(spec.scenario, phase)
         self._internals: dict[str, float] = {}
+        self._prev_action = spec.actions.neutral()
 
     def reset(self) -> None:
         """Restart the guidance (first target, path time zero)."""
         self.guidance.reset()
         self._internals = {}
+        self._prev_action = self.spec.actions.neutral()
 
     @property
     def done(self) -> bool:
@@ -39,10 +41,24 @@ class FeatureController:
         return bool(getattr(self.guidance, "done", False))
 
     def features(self, t: float, state: NavState) -> np.ndarray:
-        """The policy state for time t (s) and the filtered state."""
+        """The policy state for time t (s) and the filtered state.
+
+        A name is a guidance error (``e_psi``...), a NavState field (``q``, ``r``...), or
+        ``prev.<action>``: the normalised action of the previous tick (the neutral command's at the
+        first, which is what a disarmed vehicle had).
+        """
         ref = self.guidance.update(t, state) if self.spec.scenario.kind == "path" else self.guidance.update(state)
         errors = ref.errors()
-        return np.array([errors[n] if n in errors else getattr(state, n) for n in self.spec.state_names])
+        prev = dict(zip(self.spec.actions.names, self._prev_action))
+        values = []
+        for n in self.spec.state_names:
+            if n in errors:
+                values.append(errors[n])
+            elif n.startswith("prev."):
+                values.append(prev[n[5:]])
+            else:
+                values.append(getattr(state, n))
+        return np.array(values)
 
     def action(self, x: np.ndarray) -> np.ndarray:
         """Normalised action in [-1, 1]^F for features x."""
@@ -52,6 +68,7 @@ class FeatureController:
         """Features -> normalised action -> actuator command."""
         x = self.features(t, state)
         a = np.clip(self.action(x), -1.0, 1.0)
+        self._prev_action = a
         self._internals = {**{f"x.{n}": float(v) for n, v in zip(self.spec.state_names, x)},
                            **{f"a.{n}": float(v) for n, v in zip(self.spec.actions.names, a)}}
         return self.spec.actions.to_command(a, t)

@@ -59,6 +59,12 @@ def episode_data(path: Path, spec: LearningSpec) -> EpisodeData:
     ui = np.array([r[1] for r in rows], dtype=int)
     states = np.stack([np.asarray(internals[k], float)[xi] for k in keys], axis=1) if rows else np.zeros((0, spec.state_dim))
     actions = spec.actions.from_columns({k: np.asarray(v)[ui] for k, v in applied.items()}) if rows else np.zeros((0, spec.action_dim))
+    for i, name in enumerate(spec.state_names):
+        if name.startswith("prev.") and len(actions):
+            # The vehicle got the envelope's applied command, not the request: that is the memory
+            # the dynamics depend on.
+            j = spec.actions.names.index(name[5:])
+            states[:, i] = np.r_[spec.actions.neutral()[j], actions[:-1, j]]
     ok = np.isfinite(states).all(axis=1) & np.isfinite(actions).all(axis=1)
     n = int(np.sum(ok[:-1] & ok[1:])) if len(ok) > 1 else 0
     aborted = bool(log.results.get("aborted", False)) if log.results else True

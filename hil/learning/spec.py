@@ -38,6 +38,11 @@ class ActionMap:
         return ActuatorCommand(values.get("propeller_rpm", 0.0), values.get("rudder_rad", 0.0),
                                values.get("elevator_rad", 0.0), t_s)
 
+    def neutral(self) -> np.ndarray:
+        """The normalised actions of the neutral command (propeller off, fins centred)."""
+        cmd = ActuatorCommand.neutral()
+        return self.from_columns({n: np.array([getattr(cmd, n)]) for n in self.names})[0]
+
     def from_columns(self, columns: dict[str, np.ndarray]) -> np.ndarray:
         """Normalised actions (N, F) from logged command columns (the envelope's applied commands)."""
         out = [2.0 * (np.asarray(columns[n], float) - lo) / (hi - lo) - 1.0 for n, lo, hi in zip(self.names, self.low, self.high)]
@@ -83,12 +88,14 @@ class LearningSpec:
         return len(self.actions.names)
 
 
-DEFAULT_EXTRA_STATE: tuple[str, ...] = ("q", "r")
-"""Body rates added to the paper's error state (with zero cost weight).
+DEFAULT_EXTRA_STATE: tuple[str, ...] = ("q", "r", "prev.propeller_rpm")
+"""State added to the paper's error state (with zero cost weight).
 
 MULLAYA is open-loop unstable in pitch and yaw, so the error angles alone are not a Markov state at
-5-10 Hz: their next change depends on the pitch and yaw rates the fins have built up. With the
-rates in the state the dynamics GP can predict it; the cost still weighs only the paper's errors.
+5-10 Hz: their next change depends on the pitch and yaw rates the fins have built up (q, r). The
+propeller follows its command with a 1 s lag, so the surge error's next change depends on the
+propeller commands of the last second: the previous propeller action carries that memory. With
+these in the state the dynamics GP can predict it; the cost still weighs only the paper's errors.
 """
 
 
@@ -118,7 +125,7 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         raise LearningSpecError(f"{scenario.source}: cost weights and target must match the policy state")
     horizon = int(round(scenario.training.duration_s * scenario.control_rate_hz))
     extras = tuple(n for n in extra_state if n not in pol.state_names)
-    unknown_state = [n for n in extras if n not in NavState.FIELDS]
+    unknown_state = [n for n in extras if n not in NavState.FIELDS and not (n.startswith("prev.") and n[5:] in pol.actions)]
     if unknown_state:
         raise LearningSpecError(f"extra state {unknown_state} is not a navigation state field")
     names = tuple(pol.state_names) + extras

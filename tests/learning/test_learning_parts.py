@@ -52,15 +52,18 @@ def test_action_map_round_trip(spec) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_spec_adds_rates_with_zero_cost(spec) -> None:  # type: ignore[no-untyped-def]
-    assert spec.state_names == ("e_psi", "e_theta", "e_u", "q", "r")
-    assert spec.cost_weights[3:] == (0.0, 0.0)
+    assert spec.state_names == ("e_psi", "e_theta", "e_u", "q", "r", "prev.propeller_rpm")
+    assert spec.cost_weights[3:] == (0.0, 0.0, 0.0)
     assert spec.horizon == 60 and spec.dt_s == pytest.approx(0.2), "12 s at 5 Hz"
     assert max(abs(v) for v in spec.actions.high[1:]) <= load_envelope().max_fin_rad + 1e-12
 
 
 def test_dataset_from_a_real_dive_matches_the_log(explore_log: Path, spec) -> None:  # type: ignore[no-untyped-def]
     data = episode_data(explore_log, spec)
-    assert data.states.shape == (60, 5) and data.actions.shape == (60, 3)
+    assert data.states.shape == (60, 6) and data.actions.shape == (60, 3)
+    # The previous-action feature is the action the envelope applied one tick before.
+    assert np.allclose(data.states[1:, 5], data.actions[:-1, 0], atol=1e-9)
+    assert data.states[0, 5] == -1.0, "the disarmed vehicle's propeller was off"
     assert data.transitions == 59 and not data.recovered
     assert np.all(np.abs(data.actions) <= 1.0)
     assert data.actions[:, 0].std() > 0.05, "random actuation varies"
