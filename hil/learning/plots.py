@@ -42,6 +42,11 @@ def write_campaign_plots(run_dir: Path, summary: dict[str, Any]) -> list[Path]:
     best = summary.get("pilco_best")
     if best and best.get("test_log"):
         logs.append(("PILCO", run_dir / best["test_log"]))
+    else:
+        # No policy has a task metric yet: show the latest one tested, labelled as such.
+        tested = [e for e in episodes if e.get("test_log")]
+        if tested:
+            logs.append((f"PILCO policy of episode {tested[-1]['index']} (no success)", run_dir / tested[-1]["test_log"]))
     if logs:
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.5))
         for label, path in logs:
