@@ -11,7 +11,7 @@ import abc
 import asyncio
 import collections
 import time
-from collections.abc import AsyncIterator, Coroutine
+from collections.abc import AsyncIterator, Coroutine, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -319,6 +319,15 @@ class Link(abc.ABC):
             self._check_usable()
             raise LinkLost(f"{self.url}: link ended during {what}")
         raise LinkTimeout(f"{self.url}: no answer to {what} within {timeout:g} s")
+
+    @staticmethod
+    async def _cancel_background(task: asyncio.Task[None] | None, pending: Iterable[asyncio.Future[Any]]) -> None:
+        """Cancel a transport's background task (and wait for it) and its pending request futures."""
+        if task is not None:
+            task.cancel()
+            await asyncio.wait({task})
+        for fut in pending:
+            fut.cancel()
 
     # ----- transport hooks -------------------------------------------------------------------
     @abc.abstractmethod

@@ -107,6 +107,19 @@ class VehicleLoop(abc.ABC):
         if done:
             self._task.result()
 
+    reply_on_command: bool = False
+
+    def apply_command(self, command: ActuatorCommand) -> None:
+        """Hand a decoded, valid command to the firmware; publish what changed (status, and with
+        ``reply_on_command`` a telemetry snapshot at once)."""
+        self.firmware.handle_command(command)
+        if self.status_changed():
+            self.publish_status_now()
+        if self.reply_on_command:
+            tel = self.firmware.telemetry()
+            if tel is not None:
+                self._publish_telemetry(tel)
+
     def publish_status_now(self) -> None:
         """Publish the status at once (after arm, disarm or a deadman change)."""
         status = self.firmware.status()

@@ -119,13 +119,7 @@ class CanVehicle(VehicleLoop):
             self.firmware.reject_command(f"can: {exc}")
             return
         self._last_cmd = (counter, now)
-        self.firmware.handle_command(cmd)
-        if self.status_changed():
-            self.publish_status_now()
-        if self.reply_on_command:
-            tel = self.firmware.telemetry()
-            if tel is not None:
-                self._publish_telemetry(tel)
+        self.apply_command(cmd)
 
     def _on_arm(self, signals: dict[str, Any]) -> None:
         seq, armed, now = int(signals["RequestSeq"]), bool(signals["Arm"]), time.monotonic()

@@ -96,13 +96,7 @@ class MavlinkVehicle(VehicleLoop):
             if self._is_stale(msg.get_srcSystem(), msg.time_usec):
                 self.firmware.reject_command(f"mavlink: stale command (t = {cmd.time_s:.6f} s, out of order)")
                 return
-            self.firmware.handle_command(cmd)
-            if self.status_changed():
-                self.publish_status_now()
-            if self.reply_on_command:
-                tel = self.firmware.telemetry()
-                if tel is not None:
-                    self._publish_telemetry(tel)
+            self.apply_command(cmd)
         elif kind == "COMMAND_LONG":
             if msg.target_system not in (0, self.system_id):
                 return

@@ -70,11 +70,7 @@ class CanLink(Link):
 
     async def _close(self) -> None:
         task, self._beat_task = self._beat_task, None
-        if task is not None:
-            task.cancel()
-            await asyncio.wait({task})
-        for fut in self._acks.values():
-            fut.cancel()
+        await self._cancel_background(task, self._acks.values())
         await self._endpoint.close()
 
     def _next_counter(self, name: str) -> int:

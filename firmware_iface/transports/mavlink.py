@@ -80,11 +80,7 @@ class MavlinkLink(Link):
 
     async def _close(self) -> None:
         task, self._beat_task = self._beat_task, None
-        if task is not None:
-            task.cancel()
-            await asyncio.wait({task})
-        for fut in self._acks.values():
-            fut.cancel()
+        await self._cancel_background(task, self._acks.values())
         if self._endpoint is not None:
             await self._endpoint.close()
 
