@@ -22,7 +22,7 @@ from hil.episode.session import run_dive
 from hil.episode.states import EpisodeResult
 from hil.learning.campaign import Campaign, CampaignHooks, OperatorDeclined
 from hil.learning.plots import write_campaign_plots
-from hil.learning.runstate import RunState
+from hil.learning.runstate import RunState, dumps
 from hil.learning.spec import learning_spec
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
@@ -184,7 +184,7 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
             summary = asyncio.run(campaign.run())
     except OperatorDeclined as exc:
         raise click.ClickException(f"{exc}; the vehicle stays disarmed. Re-run the same command to resume.") from None
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
+    (run_dir / "summary.json").write_text(dumps(summary))
     plots = write_campaign_plots(run_dir, summary)
     console.print(_table(summary["episodes"], campaign.metric))
     console.print(comparison_table(summary))

@@ -20,7 +20,7 @@ from hil.control.factory import make_controller
 from hil.episode.states import EpisodeResult
 from hil.learning.controllers import ExploreController, PolicyController
 from hil.learning.dataset import episode_data, run_dataset
-from hil.learning.runstate import RunState
+from hil.learning.runstate import RunState, dumps
 from hil.learning.spec import LearningSpec, saturating_cost
 from hil.learning.train import (
     BreachLimit,
@@ -220,7 +220,7 @@ class Campaign:
             save_hyper(self.state.path("policies", f"gp-{iteration:03d}.npz"), learner.model.hyper)
         doc = {"iteration": iteration, "policy": str(policy_path.relative_to(self.state.root)), "policy_hash": policy_hash,
                "episodes_used": [f"{i.path.name}: {i.note}" for i in infos], **report.as_dict()}
-        self.state.path("reports", f"train-{iteration:03d}.json").write_text(_dumps(doc))
+        self.state.path("reports", f"train-{iteration:03d}.json").write_text(dumps(doc))
         self.state.trainings.append(doc)
         self.state.save()
         return report
@@ -269,8 +269,8 @@ class Campaign:
     def summary(self) -> dict[str, Any]:
         """``summary.json``: scenario, seed, episodes, first_success_episode, pid, paper, best."""
         policy_rows = [e for e in self.state.episodes if e["controller"] == "policy" and e.get(self.metric) is not None]
-        lower_is_better = True
-        best = min(policy_rows, key=lambda e: e[self.metric]) if policy_rows and lower_is_better else None
+        # Every task metric (arrival time, RMSE) is better when lower.
+        best = min(policy_rows, key=lambda e: e[self.metric]) if policy_rows else None
         successes = [e for e in policy_rows if e.get("success")]
         best_success = min(successes, key=lambda e: e[self.metric]) if successes else None
         return {
@@ -284,8 +284,3 @@ class Campaign:
             "paper": PAPER.get(self.spec.scenario.name),
         }
 
-
-def _dumps(doc: dict[str, Any]) -> str:
-    import json
-
-    return json.dumps(doc, indent=1, default=lambda v: v.tolist() if hasattr(v, "tolist") else str(v))

@@ -74,8 +74,13 @@ class RunState:
         doc = {"format_version": FORMAT_VERSION, "settings": self.settings, "episodes": self.episodes,
                "trainings": self.trainings, "pid": self.pid}
         tmp = self.root / (STATE_FILE + ".tmp")
-        tmp.write_text(json.dumps(doc, indent=1, default=_jsonable))
+        tmp.write_text(dumps(doc))
         os.replace(tmp, self.root / STATE_FILE)
+
+
+def dumps(doc: Any) -> str:
+    """JSON text of a run's records (numpy arrays and scalars as lists and numbers, paths as text)."""
+    return json.dumps(doc, indent=1, default=_jsonable)
 
 
 def _jsonable(value: Any) -> Any:
