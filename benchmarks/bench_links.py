@@ -21,8 +21,8 @@ wall time. Target: p99 under 2 ms on loopback. Latency percentiles depend on wha
 machine runs (the header prints the load average); the CPU time per round trip does not. On a
 shared machine ``--fifo 10`` (root) runs the benchmark and its vehicle process under SCHED_FIFO,
 so that other processes' time slices do not land in the p99; ``floor`` shows how much they do.
-pymavlink computes its CRC in pure Python unless the ``fastcrc`` package is installed (it is then
-used automatically; about a quarter less CPU per MAVLink round trip).
+Both protocols' CRCs come from ``fastcrc`` (a dependency; pymavlink picks it up by itself, and
+the header says whether it did): without it pymavlink's CRC is pure Python.
 """
 
 from __future__ import annotations

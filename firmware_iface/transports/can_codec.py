@@ -1,8 +1,10 @@
 """The MULLAYA CAN profile: frames of ``mullaya.dbc`` <-> :mod:`firmware_iface.messages`.
 
 Every byte goes through cantools: signals are encoded and range-checked from the DBC, and the
-end-to-end protection is cantools' AUTOSAR E2E profile 2 (CRC-8, polynomial 0x2F, over bytes
-1..7 plus a data ID; rolling counter in the low nibble of byte 1). ``docs/can.md`` states the
+end-to-end protection is AUTOSAR E2E profile 2 (CRC-8, polynomial 0x2F, over bytes 1..7 plus a
+data ID; rolling counter in the low nibble of byte 1), as cantools defines it; the CRC itself comes
+from ``fastcrc`` (compiled, about 100 times faster than cantools' pure-Python crccheck, which is the
+fallback and the reference the tests hold it to). ``docs/can.md`` states the
 layout. One telemetry snapshot is the frames MLY_TEL_TIME, (ATT, RATE, DVL, POS, DEPTH, ACT_FB,
 each when one of its fields is present), MLY_TEL_END, all carrying the same counter.
 """
@@ -17,7 +19,7 @@ from typing import Any
 
 import can
 import cantools
-from cantools.autosar import apply_profile2_crc, check_profile2_crc
+from cantools.autosar.end_to_end import compute_profile2_crc
 
 from firmware_iface.errors import FrameError, MessageError
 from firmware_iface.limits import MAX_FIN_ANGLE_RAD, MAX_PROPELLER_RPM
@@ -58,6 +60,22 @@ def _data_id(frame_id: int) -> int:
     return frame_id & 0xFF
 
 
+def _cantools_crc(payload: bytes, data_id: int) -> int:
+    crc = compute_profile2_crc(payload, data_id)
+    assert crc is not None  # every MULLAYA frame is 8 bytes, profile 2 needs >= 2
+    return crc
+
+
+try:
+    from fastcrc import crc8 as _crc8
+
+    def profile2_crc(payload: bytes, data_id: int) -> int:
+        """AUTOSAR E2E profile 2 CRC of an 8-byte ``payload`` (byte 0 ignored) under ``data_id``."""
+        return _crc8.autosar(payload[1:] + bytes((data_id,)))
+except ImportError:  # pragma: no cover - fastcrc is a dependency; cantools' is the same CRC, slower
+    profile2_crc = _cantools_crc
+
+
 class CanCodec:
     """Encodes and checks MULLAYA frames; stateless apart from the DBC."""
 
@@ -88,8 +106,8 @@ class CanCodec:
             data = msg.encode({"CRC": 0, "Counter": counter & 0xF, **signals}, strict=strict)
         except (cantools.database.EncodeError, KeyError, ValueError, TypeError) as exc:
             raise MessageError(f"{name}: {exc}") from exc
-        protected = apply_profile2_crc(bytes(data), _data_id(msg.frame_id))
-        assert protected is not None  # every MULLAYA frame is 8 bytes, profile 2 needs >= 2
+        protected = bytearray(data)
+        protected[0] = profile2_crc(data, _data_id(msg.frame_id))
         return can.Message(arbitration_id=msg.frame_id, data=protected, is_extended_id=False)
 
     def decode(self, frame: can.Message) -> tuple[str, dict[str, Any]]:
@@ -104,7 +122,7 @@ class CanCodec:
         data = bytes(frame.data)
         if len(data) != msg.length:
             raise FrameError(f"{msg.name}: {len(data)} bytes, expected {msg.length}")
-        if not check_profile2_crc(data, _data_id(msg.frame_id)):
+        if data[0] != profile2_crc(data, _data_id(msg.frame_id)):
             raise FrameError(f"{msg.name}: CRC mismatch")
         try:
             signals = msg.decode(data, decode_choices=False, scaling=True)

@@ -6,7 +6,9 @@ import math
 
 import can
 import pytest
+from cantools.autosar import apply_profile2_crc, check_profile2_crc
 from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from firmware_iface import ActuatorCommand, ArmState, FrameError, MessageError, Telemetry, VehicleStatus
 from firmware_iface.limits import MAX_FIN_ANGLE_RAD
@@ -17,6 +19,7 @@ from firmware_iface.transports.can_codec import (
     TelemetryAssembler,
     counter_delta,
     database,
+    profile2_crc,
 )
 from tests.links.strategies import commands, same_reading, telemetry
 
@@ -79,6 +82,16 @@ def test_any_flipped_bit_is_caught_by_the_crc() -> None:
             bad = can.Message(arbitration_id=frame.arbitration_id, data=data, is_extended_id=False)
             with pytest.raises(FrameError):
                 CODEC.decode(bad)
+
+
+@given(st.binary(min_size=8, max_size=8), st.integers(0, 255))
+def test_the_fast_crc_is_cantools_e2e_profile_2(payload: bytes, data_id: int) -> None:
+    # fastcrc computes the CRC on the hot path; cantools' AUTOSAR E2E is the definition.
+    protected = apply_profile2_crc(payload, data_id)
+    assert protected is not None
+    assert profile2_crc(payload, data_id) == protected[0]
+    frame = CODEC.command_frame(ActuatorCommand(1500.0, 0.1, -0.1), counter=data_id & 0xF)
+    assert check_profile2_crc(bytes(frame.data), frame.arbitration_id & 0xFF)
 
 
 def test_a_frame_moved_to_another_id_fails_its_crc() -> None:
