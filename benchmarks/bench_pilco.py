@@ -3,12 +3,15 @@
     python benchmarks/bench_pilco.py                 # all cases, each in its own process
     python benchmarks/bench_pilco.py --case 2        # one case
     python benchmarks/bench_pilco.py --maxiter 40    # policy-optimisation iterations per case
+    python benchmarks/bench_pilco.py --budget 0      # no wall-clock cap on the optimisation
 
 For each case: time of the GP fit, compile time and median time of one gradient of the expected
 return (value_and_grad through the lax.scan rollout), one training iteration (GP fit plus
-``--maxiter`` L-BFGS-B iterations, compile excluded: it happens once per shape), the projection to
-100 iterations, and the peak resident memory of the process (each case runs in a fresh process).
-Data are synthetic transitions of a smooth random nonlinear system (state 3-4, actions 3).
+at most ``--maxiter`` L-BFGS-B iterations within ``--budget`` seconds, the campaigns' cap; compile
+excluded: it happens once per shape and process), the projection to 100 iterations without a cap,
+and the peak resident memory of the process (each case runs in a fresh process). Data are synthetic
+transitions of a smooth random nonlinear system (state 3-7, actions 3). Target: at most 60 s per
+training iteration.
 """
 
 from __future__ import annotations
@@ -23,16 +26,23 @@ import time
 
 import numpy as np
 
+from hil.learning.train import POLICY_TIME_BUDGET_S
+
 # (label, state dim E, actions F, points n, horizon H, sparse threshold, inducing m)
+# The issue's sizes (state 3-4), then the campaigns' own learning states (the paper's errors plus
+# q, r and the previous propeller action: 6 and 7), each at the scenario defaults (FITC above 400
+# points), then the paper's limit taken literally (a full GP up to 1000 points) for reference.
 CASES = [
-    ("waypoint 5 Hz, full GP", 3, 3, 300, 60, 1000, 0),
-    ("waypoint 5 Hz, full GP", 4, 3, 1000, 60, 1000, 0),
-    ("depth 5 Hz, FITC m=200", 4, 3, 1000, 60, 999, 200),
-    ("LOS 10 Hz, FITC m=200", 3, 3, 1000, 200, 999, 200),
-    ("depth 10 Hz, FITC m=200", 4, 3, 1000, 200, 999, 200),
-    ("depth 10 Hz, FITC m=100", 4, 3, 1000, 200, 999, 100),
+    ("issue: 5 Hz, FITC m=200", 4, 3, 1000, 60, 400, 200),
+    ("issue: 10 Hz, FITC m=100", 4, 3, 1000, 200, 400, 100),
+    ("waypoint 5 Hz, FITC m=200", 6, 3, 1000, 60, 400, 200),
+    ("depth 5 Hz, FITC m=200", 7, 3, 1000, 60, 400, 200),
+    ("LOS 10 Hz, FITC m=100", 6, 3, 1000, 200, 400, 100),
+    ("full GP, n=400 (limit)", 4, 3, 400, 60, 400, 0),
+    ("paper limit: full n=1000", 4, 3, 1000, 60, 1000, 0),
 ]
-N_CENTRES = 30
+N_CENTRES = 10
+"""RBF centres, as in the campaigns (hil/learning/train.py) and MATLAB PILCO's cart-pole."""
 
 
 def _synthetic(rng: np.random.Generator, e: int, f: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -44,7 +54,7 @@ def _synthetic(rng: np.random.Generator, e: int, f: int, n: int) -> tuple[np.nda
     return x, u, x + dx
 
 
-def run_case(i: int, maxiter: int) -> dict:
+def run_case(i: int, maxiter: int, budget: float | None) -> dict:
     """Run one case in this process; returns the figures."""
     from hil.pilco import Dataset, GPFitConfig, PilcoConfig, PilcoLearner
     from hil.pilco._jax import jnp
@@ -66,6 +76,7 @@ def run_case(i: int, maxiter: int) -> dict:
         n_centres=N_CENTRES,
         gp=GPFitConfig(restarts=1, maxiter=100, sparse_threshold=thresh, n_inducing=max(m, 1)),
         policy_maxiter=maxiter,
+        policy_time_budget=budget,
     )
     learner = PilcoLearner(cfg, ds)
     t0 = time.perf_counter()
@@ -117,24 +128,27 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", type=int, default=None)
     ap.add_argument("--maxiter", type=int, default=30)
+    ap.add_argument("--budget", type=float, default=POLICY_TIME_BUDGET_S,
+                    help="wall-clock cap of one policy optimisation, s (the campaigns' default; 0: none)")
     ap.add_argument("--json", action="store_true", help="print the raw figures as JSON (one case)")
     args = ap.parse_args()
     if args.case is not None and args.json:
-        print(json.dumps(run_case(args.case, args.maxiter)))
+        print(json.dumps(run_case(args.case, args.maxiter, args.budget or None)))
         return
     cases = range(len(CASES)) if args.case is None else [args.case]
     print(
         f"PILCO benchmark: {os.cpu_count()} CPUs, float64, RBF policy with {N_CENTRES} centres, "
-        f"{args.maxiter} L-BFGS-B iterations per training iteration; load avg {os.getloadavg()[0]:.1f}"
+        f"at most {args.maxiter} L-BFGS-B iterations and {args.budget:g} s per policy optimisation; "
+        f"load avg {os.getloadavg()[0]:.1f}"
     )
     hdr = (
-        f"{'case':<26}{'E':>2}{'F':>2}{'n':>6}{'H':>5} {'model':<10}{'fit s':>7}{'compile s':>10}"
+        f"{'case':<27}{'E':>2}{'F':>2}{'n':>6}{'H':>5} {'model':<10}{'fit s':>7}{'compile s':>10}"
         f"{'grad s':>8}{'iter s':>8}{'evals':>6}{'100-it s':>9}{'peak MB':>8}"
     )
     print(hdr)
     for i in cases:
         out = subprocess.run(
-            [sys.executable, __file__, "--case", str(i), "--maxiter", str(args.maxiter), "--json"],
+            [sys.executable, __file__, "--case", str(i), "--maxiter", str(args.maxiter), "--budget", str(args.budget), "--json"],
             capture_output=True,
             text=True,
         )
@@ -144,7 +158,7 @@ def main() -> None:
         r = json.loads(out.stdout.strip().splitlines()[-1])
         model = f"{r['model']}({r['support']})"
         print(
-            f"{r['label']:<26}{r['E']:>2}{r['F']:>2}{r['n']:>6}{r['H']:>5} {model:<10}{r['fit_s']:>7.1f}"
+            f"{r['label']:<27}{r['E']:>2}{r['F']:>2}{r['n']:>6}{r['H']:>5} {model:<10}{r['fit_s']:>7.1f}"
             f"{r['compile_s']:>10.1f}{r['grad_s']:>8.2f}{r['iteration_s']:>8.1f}{r['evals']:>6d}"
             f"{r['projected_100_s']:>9.0f}{r['peak_rss_mb']:>8.0f}",
             flush=True,

@@ -195,8 +195,12 @@ class Campaign:
     async def _train(self, iteration: int) -> TrainReport:
         self.hooks.on_stage(f"training policy {iteration}")
         paths = sorted(self.state.root.glob("episodes/*.mcap"))
+        starts = np.array([i.states[0] for i in run_dataset(paths, self.spec)[1] if len(i.states)])
+        if self.settings.get("model_data", "all") == "all":
+            # The learned policies' test dives are real transitions too, and the only ones from the
+            # cruise regime (the 12-20 s training window starts slow): the dynamics model learns from them.
+            paths += sorted(self.state.root.glob("tests/*-policy.mcap"))
         data, infos = run_dataset(paths, self.spec)
-        starts = np.array([i.states[0] for i in infos if len(i.states)])
         previous = self.state.root / "policies" / f"params-{iteration - 1:03d}.npz"
         previous_gp = self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz"
         stop = asyncio.Event()
@@ -236,9 +240,12 @@ class Campaign:
 
     def _record(self, index: int, kind: str, path: Path, result: EpisodeResult, training: dict[str, Any] | None,
                 metrics: dict[str, Any] | None, report: TrainReport | None) -> None:
-        data = episode_data(path, self.spec)
+        data = episode_data(path, self.spec, smooth=False)  # the real cost: what the navigation filter saw
         horizon = self.spec.horizon
-        cost = float(np.sum(saturating_cost(data.states[1 : horizon + 1], self.spec))) if len(data.states) > 1 else None
+        flown = data.states[1 : horizon + 1]
+        cost = float(np.sum(saturating_cost(flown, self.spec))) if len(data.states) > 1 else None
+        if cost is not None and result.abort is not None:
+            cost += float(horizon - len(flown))  # an aborted dive pays the full cost for what it did not fly
         row: dict[str, Any] = {
             "index": index, "controller": kind, "log": str(path.relative_to(self.state.root)),
             "cost": cost, "ticks": result.ticks, "aborted": result.abort is not None,

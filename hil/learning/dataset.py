@@ -3,6 +3,12 @@
 Each tick of a learning dive logs the features ``x.<name>`` in the controller internals, and the
 command the envelope let through on ``/command/applied`` at the same time stamp. The action the
 model learns from is that *applied* command (what the vehicle really got), normalised.
+
+The measured features are smoothed before they become transitions (Savitzky-Golay, zero phase,
+over ``spec.smoothing_s``): at the paper's noise (variance 0.005 on every sensor) the noise of one
+0.2 s step is several times the dynamics' own change, and a GP on raw steps learns mostly noise
+(held-out SMSE near 1). Offline, between dives, the whole log is there to smooth; the policy
+itself still flies on the causal navigation filter.
 """
 
 from __future__ import annotations
@@ -11,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import savgol_filter
 
 from hil.learning.spec import LearningSpec, wrap
 from hil.logs import LogError, read_episode
@@ -38,8 +45,8 @@ class EpisodeData:
     note: str
 
 
-def episode_data(path: Path, spec: LearningSpec) -> EpisodeData:
-    """Features and applied actions of one learning dive.
+def episode_data(path: Path, spec: LearningSpec, *, smooth: bool = True) -> EpisodeData:
+    """Features and applied actions of one learning dive (features smoothed unless ``smooth=False``).
 
     Raises:
         LogError: the log cannot be read even with recovery.
@@ -65,6 +72,8 @@ def episode_data(path: Path, spec: LearningSpec) -> EpisodeData:
             # the dynamics depend on.
             j = spec.actions.names.index(name[5:])
             states[:, i] = np.r_[spec.actions.neutral()[j], actions[:-1, j]]
+    if smooth:
+        states = smooth_features(states, spec)
     ok = np.isfinite(states).all(axis=1) & np.isfinite(actions).all(axis=1)
     n = int(np.sum(ok[:-1] & ok[1:])) if len(ok) > 1 else 0
     aborted = bool(log.results.get("aborted", False)) if log.results else True
@@ -72,6 +81,32 @@ def episode_data(path: Path, spec: LearningSpec) -> EpisodeData:
     if aborted:
         note += f"; ended by {log.results.get('abort_limit') or 'an abort'}" if log.results else "; no results (killed)"
     return EpisodeData(path, states, actions, n, log.recovered, aborted, note)
+
+
+def smooth_features(states: np.ndarray, spec: LearningSpec) -> np.ndarray:
+    """Zero-phase Savitzky-Golay smoothing (quadratic, ``spec.smoothing_s`` wide) of measured features.
+
+    ``prev.<action>`` entries are exact commands and stay as they are; angle errors are unwrapped
+    before and wrapped after. Each finite run of at least a window's length is smoothed on its own
+    (a NaN tick splits runs); shorter runs are left raw. ``smoothing_s <= 0`` turns it off.
+    """
+    window = int(round(spec.smoothing_s / spec.dt_s)) | 1  # odd number of ticks
+    out = np.array(states, float, copy=True)
+    if window < 5 or len(out) < window:
+        return out
+    ok = np.isfinite(out).all(axis=1)
+    edges = np.flatnonzero(np.diff(np.r_[0, ok.astype(int), 0]))
+    for start, stop in zip(edges[::2], edges[1::2]):
+        if stop - start < window:
+            continue
+        for i, name in enumerate(spec.state_names):
+            if name.startswith("prev."):
+                continue
+            col = out[start:stop, i]
+            angle = i in spec.angle_indices
+            smooth = savgol_filter(np.unwrap(col) if angle else col, window, 2, mode="interp")
+            out[start:stop, i] = wrap(smooth) if angle else smooth
+    return out
 
 
 def transitions(data: EpisodeData, spec: LearningSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -62,6 +62,10 @@ class LearningSpec:
         cost_weights: diagonal weights of the saturating cost on the state (1/unit^2).
         cost_target: the cost's target state.
         sparse_limit: above this many transitions the dynamics GP goes sparse (FITC).
+        policy_kind: ``rbf`` or ``linear`` (the scenario's [policy] policy_kind).
+        n_inducing: inducing points of the FITC model above ``sparse_limit``.
+        smoothing_s: width of the zero-phase smoothing of logged features before they become
+            training transitions, s (``hil.learning.dataset.smooth_features``); 0 turns it off.
         angle_indices: state entries that are wrapped angles; transitions across the wrap are unwrapped in
             the dataset. They are fed to PILCO as plain numbers (no sin/cos), which is sound while the
             envelope keeps turns under 180 deg.
@@ -76,6 +80,9 @@ class LearningSpec:
     cost_target: tuple[float, ...]
     sparse_limit: int
     angle_indices: tuple[int, ...] = ()
+    policy_kind: str = "rbf"
+    n_inducing: int = 200
+    smoothing_s: float = 1.5
 
     @property
     def state_dim(self) -> int:
@@ -140,6 +147,9 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         cost_target=tuple(pol.cost_target) + (0.0,) * len(extras),
         sparse_limit=pol.sparse_gp_limit,
         angle_indices=angles,
+        policy_kind=pol.policy_kind,
+        n_inducing=pol.inducing_points,
+        smoothing_s=pol.smoothing_s,
     )
 
 

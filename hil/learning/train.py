@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from hil.learning.spec import LearningSpec
 from hil.pilco.dataset import Dataset
@@ -20,6 +21,8 @@ from hil.pilco.posterior import predict_np
 from hil.pilco.learner import PilcoConfig, PilcoLearner
 
 HELD_OUT_FRACTION = 0.1
+HELD_OUT_MAX_SUPPORT = 800
+"""The held-out check conditions an exact GP on at most this many of the other transitions."""
 
 
 @dataclass(frozen=True)
@@ -61,21 +64,25 @@ class TrainReport:
 POLICY_TIME_BUDGET_S = 40.0
 """Wall-clock budget of one policy optimisation, s (the issue's target is 60 s per training iteration)."""
 
-N_INDUCING = 200
-"""Inducing points of the FITC model above the scenario's sparse limit (the bench: 23 s per iteration at 5 Hz)."""
+
+LIMIT_PENALTY = 5.0
+"""Per-step weight of the predicted probability of leaving the envelope's limits in a penalised
+re-optimisation: a step surely outside costs as much as five steps at the cost's maximum."""
 
 
 def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, *, seed: int,
-                 policy_maxiter: int = 40, n_centres: int = 10, weights: tuple[float, ...] | None = None) -> PilcoConfig:
-    """The PILCO settings for a scenario (sparse above the scenario's limit)."""
+                 policy_maxiter: int = 40, n_centres: int = 10,
+                 limits: list[BreachLimit] | None = None, limit_weight: float = 0.0) -> PilcoConfig:
+    """The PILCO settings for a scenario (sparse above the scenario's limit; limits penalised if weighted)."""
     return PilcoConfig(
         state_dim=spec.state_dim, action_dim=spec.action_dim, horizon=spec.horizon,
         u_max=np.ones(spec.action_dim), init_mean=init_mean, init_cov=init_cov,
         cost_target=np.asarray(spec.cost_target, float),
-        cost_weights=np.diag(np.asarray(weights if weights is not None else spec.cost_weights, float)),
-        dt=spec.dt_s, policy_kind="rbf", n_centres=n_centres, policy_maxiter=policy_maxiter, seed=seed,
+        cost_weights=np.diag(np.asarray(spec.cost_weights, float)),
+        state_limits=tuple((lim.index, lim.low, lim.high) for lim in (limits or [])), limit_weight=limit_weight,
+        dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres, policy_maxiter=policy_maxiter, seed=seed,
         policy_time_budget=POLICY_TIME_BUDGET_S,
-        gp=GPFitConfig(restarts=1, sparse_threshold=spec.sparse_limit, n_inducing=min(N_INDUCING, spec.sparse_limit), seed=seed),
+        gp=GPFitConfig(restarts=1, sparse_threshold=spec.sparse_limit, n_inducing=min(spec.n_inducing, spec.sparse_limit), seed=seed),
     )  # fmt: skip
 
 
@@ -131,12 +138,23 @@ def train_policy(
     The GP fit is warm-started from ``previous_hyper`` (the last iteration's hyperparameters) with no
     random restarts; the first fit uses the configured restarts.
     When the predicted breach probability passes ``breach_threshold`` the policy is optimised once
-    more with the cost weights on the breaching states quadrupled (``penalised``); if it is still
-    above, ``refused`` is set and the caller must not fly it.
+    more with the predicted probability of leaving the limits added to the cost (``LIMIT_PENALTY``
+    per step, ``penalised``); if it is still above, ``refused`` is set and the caller must not fly it.
 
     Raises:
         DatasetError, NumericalError: from the PILCO library (too little data, numerical failure).
     """
+    # Single-threaded BLAS: small matrices, and threads spin-waiting on a busy machine cost 100x.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _train_policy(spec, data, starts, seed=seed, previous_params=previous_params,
+                             previous_hyper=previous_hyper, limits=limits, breach_threshold=breach_threshold,
+                             policy_maxiter=policy_maxiter)
+
+
+def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.ndarray], starts: np.ndarray, *,
+                  seed: int, previous_params: dict[str, np.ndarray] | None, previous_hyper: GPHyperparameters | None,
+                  limits: list[BreachLimit] | None, breach_threshold: float,
+                  policy_maxiter: int) -> tuple[PilcoLearner, TrainReport]:
     t_start = time.perf_counter()
     x, u, x_next = data
     notes: list[str] = []
@@ -148,15 +166,18 @@ def train_policy(
     warm = previous_hyper is not None and previous_hyper.lengthscales.shape == (spec.state_dim, spec.state_dim + spec.action_dim)
     model = _fit_warm(learner, previous_hyper) if warm else learner.fit_model()  # type: ignore[arg-type]
     fit_s = time.perf_counter() - t_start
-    # Held-out check: a random 10 % predicted by the GP conditioned on the other 90 % (the
-    # hyperparameters are those fitted on everything; conditioning, not fitting, is what is held out,
-    # which keeps the check to one Cholesky instead of a second fit).
+    # Held-out check: a random 10 % predicted by the GP conditioned on the other 90 % (at most
+    # HELD_OUT_MAX_SUPPORT of them). The hyperparameters are those fitted on everything:
+    # conditioning, not fitting, is what is held out, so the check is one Cholesky, not a second fit.
     held = _held_out_split(len(x), seed)
     rmse: dict[str, float] = {}
     smse: dict[str, float] = {}
     if held.any():
         xin, y = full.model_data(learner.spec.angle_indices, learner.spec.dynamics_inputs)
-        post = full_posterior(model.hyper, xin[~held], y[~held])
+        support = np.flatnonzero(~held)
+        if len(support) > HELD_OUT_MAX_SUPPORT:  # an exact GP on thousands of points would cost minutes
+            support = np.random.default_rng([seed, 1]).choice(support, HELD_OUT_MAX_SUPPORT, replace=False)
+        post = full_posterior(model.hyper, xin[support], y[support])
         pred, _ = predict_np(post, xin[held])
         for i, name in enumerate(spec.state_names):
             err = pred[:, i] - y[held, i]
@@ -173,10 +194,10 @@ def train_policy(
     penalised = refused = False
     if p_breach > breach_threshold:
         penalised = True
-        worst = {lim.index for lim in (limits or []) if per[lim.name] > breach_threshold / max(1, len(limits or []))}
-        weights = tuple(w * (4.0 if i in worst else 1.0) for i, w in enumerate(spec.cost_weights))
-        notes.append(f"predicted breach {p_breach:.3f} > {breach_threshold}: re-optimised with weights {weights}")
-        penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter, weights=weights), full)
+        notes.append(f"predicted breach {p_breach:.3f} > {breach_threshold}: re-optimised with the probability "
+                     f"of leaving the limits in the cost (weight {LIMIT_PENALTY:g} per step)")
+        penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
+                                                      limits=limits, limit_weight=LIMIT_PENALTY), full)
         penalised_learner.model = model
         penalised_learner.params = learner.params
         penalised_learner.improve_policy()

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.optimize as sopt
+from threadpoolctl import threadpool_limits
 
 from hil.pilco._jax import jax, jnp
 from hil.pilco.errors import ConfigError, NonFiniteError
@@ -52,6 +53,10 @@ class GPFitConfig:
     n_inducing: int = 300
     sparse_evidence: str = "subset"
     seed: int = 0
+    blas_threads: int | None = 1
+    """BLAS threads during the fit (None: the library's default). One, because these matrices are
+    small (n <= ~1000) and OpenBLAS threads spin-waiting on a busy 2-core machine made a
+    200-point Cholesky 0.26 s instead of 1 ms (a 4 s fit took 190 s next to a running dive)."""
 
 
 @dataclass
@@ -145,6 +150,11 @@ def fit_gp(
         NotPositiveDefiniteError: the final Gram matrix cannot be factorised.
     """
     cfg = config or GPFitConfig()
+    with threadpool_limits(limits=cfg.blas_threads, user_api="blas"):
+        return _fit_gp(x, y, cfg, init)
+
+
+def _fit_gp(x: np.ndarray, y: np.ndarray, cfg: GPFitConfig, init: GPHyperparameters | None) -> GPModel:
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     if x.ndim != 2 or y.ndim != 2 or x.shape[0] != y.shape[0] or x.shape[0] < 2:

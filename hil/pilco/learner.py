@@ -70,7 +70,11 @@ class PilcoConfig:
         policy_kind: "rbf" or "linear"; n_centres: RBF centres.
         gp: GP fit settings (restarts, noise floor, curbs, sparse threshold, inducing points).
         policy_maxiter: L-BFGS-B iterations per improvement; policy_time_budget: optional wall-clock
-            cap (s) on one improvement.  pad_step: support points are padded to a multiple of this
+            cap (s) on one improvement.
+        state_limits, limit_weight: (index, low, high) boxes on the state; the predicted probability
+            of leaving them, times ``limit_weight``, is added to each step's expected cost (0: off).
+        linear_gain_limit: for the linear policy, bound each gain so that one std of its input (in
+            the dataset) moves the pre-squash output at most this much, rad (None: unbounded).  pad_step: support points are padded to a multiple of this
             (one compile per bucket).
     """
 
@@ -93,6 +97,9 @@ class PilcoConfig:
     gp: GPFitConfig = field(default_factory=GPFitConfig)
     policy_maxiter: int = 100
     policy_time_budget: float | None = None
+    state_limits: tuple[tuple[int, float, float], ...] = ()
+    limit_weight: float = 0.0
+    linear_gain_limit: float | None = 1.5
     pad_step: int = 64
     seed: int = 0
 
@@ -141,6 +148,8 @@ class PilcoLearner:
             np.asarray(config.init_cov, float),
             self.cost.target,
             self.cost.weights,
+            tuple(config.state_limits),
+            config.limit_weight,
         )
         self.dataset = dataset if dataset is not None else Dataset(config.state_dim, config.action_dim)
         if (self.dataset.state_dim, self.dataset.action_dim) != (config.state_dim, config.action_dim):
@@ -259,9 +268,16 @@ class PilcoLearner:
             self.arrays,
             maxiter=maxiter or self.config.policy_maxiter,
             time_budget=self.config.policy_time_budget,
+            bounds=self._bounds(),
         )
         self.params = res.params
         return res
+
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        if not isinstance(self.policy, LinearPolicy) or self.config.linear_gain_limit is None or len(self.dataset) < 2:
+            return None
+        z = augment(self.dataset.states, self.spec.angle_indices)[:, list(self.spec.policy_inputs)]  # type: ignore[arg-type]
+        return self.policy.param_bounds(z.std(axis=0), self.config.linear_gain_limit)
 
     def expected_return(self, *, with_grad: bool = False) -> tuple[float, np.ndarray | None]:
         """Predicted summed expected cost of the current policy (and gradient)."""

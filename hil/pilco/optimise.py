@@ -15,7 +15,7 @@ from hil.pilco.errors import ConfigError
 from hil.pilco.linalg import check_finite, check_pd_np
 from hil.pilco.policy import Params, Policy
 from hil.pilco.posterior import GPPosterior
-from hil.pilco.propagate import LoopArrays, RolloutSpec, expected_return, trajectory
+from hil.pilco.propagate import OPEN_LIMIT, LoopArrays, RolloutSpec, expected_return, trajectory
 
 
 def _flat_return(flat: Any, post: GPPosterior, arr: LoopArrays, *, policy: Policy, spec: RolloutSpec) -> Any:
@@ -51,8 +51,13 @@ def loop_arrays(
     init_cov: np.ndarray,
     cost_target: np.ndarray,
     cost_weights: np.ndarray,
+    state_limits: tuple[tuple[int, float, float], ...] = (),
+    limit_weight: float = 0.0,
 ) -> LoopArrays:
     """Validate shapes and the initial covariance, and convert to JAX arrays.
+
+    ``state_limits``: (state index, low, high) boxes whose predicted probability of being left is
+    added to the return with ``limit_weight`` per step (a soft constraint; +-inf for one-sided).
 
     Raises:
         ConfigError: a shape does not match the spec.
@@ -70,7 +75,15 @@ def loop_arrays(
         if got != want:
             raise ConfigError(f"{name} has shape {got}, expected {want}")
     cov = check_pd_np(init_cov, what="initial state covariance")
-    return LoopArrays(*(jnp.asarray(a, dtype=jnp.float64) for a in (u_max, init_mean, cov, cost_target, cost_weights)))
+    low, high = np.full(d, -OPEN_LIMIT), np.full(d, OPEN_LIMIT)
+    for i, lo, hi in state_limits:
+        if not (0 <= i < d and lo < hi):
+            raise ConfigError(f"state limit ({i}, {lo}, {hi}) needs a state index in [0, {d}) and low < high")
+        low[i], high[i] = max(lo, -OPEN_LIMIT), min(hi, OPEN_LIMIT)
+    if not (np.isfinite(limit_weight) and limit_weight >= 0):
+        raise ConfigError(f"limit_weight must be finite and >= 0, got {limit_weight}")
+    arrays = (u_max, init_mean, cov, cost_target, cost_weights, low, high, limit_weight)
+    return LoopArrays(*(jnp.asarray(a, dtype=jnp.float64) for a in arrays))
 
 
 def _check_model(post: GPPosterior, spec: RolloutSpec) -> None:
@@ -126,11 +139,13 @@ def optimise_policy(
     *,
     maxiter: int = 100,
     time_budget: float | None = None,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> PolicyOptResult:
     """Minimise the expected return with L-BFGS-B from ``params``; the best point seen is returned.
 
     A trial point whose value or gradient is not finite is rejected (the line search backs off) and
     counted in ``n_rejected``. ``time_budget`` (s) stops after the iteration that exceeds it.
+    ``bounds``: flat (low, high) box on the parameters (the start is clipped into it).
 
     Raises:
         NonFiniteError: the starting point itself gives a non-finite return or gradient.
@@ -138,6 +153,9 @@ def optimise_policy(
     _check_model(post, spec)
     t0 = time.perf_counter()
     x0 = policy.flatten(params)
+    if bounds is not None:
+        x0 = np.clip(x0, *bounds)
+        params = policy.unflatten(x0)
     v0, g0 = evaluate_policy(policy, params, post, spec, arr, with_grad=True)
     best = {"f": v0, "x": x0.copy()}
     counts = {"evals": 1, "rejected": 0}
@@ -159,7 +177,9 @@ def optimise_policy(
         if time_budget is not None and time.perf_counter() - t0 > time_budget:
             raise StopIteration
 
-    res = sopt.minimize(fun, x0, jac=True, method="L-BFGS-B", options={"maxiter": maxiter}, callback=stop_on_budget)
+    box = None if bounds is None else list(zip(*bounds))
+    res = sopt.minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=box, options={"maxiter": maxiter},
+                        callback=stop_on_budget)
     if counts["rejected"]:
         warnings.warn(
             f"policy optimisation rejected {counts['rejected']} non-finite trial points", RuntimeWarning, stacklevel=2

@@ -123,6 +123,19 @@ class LinearPolicy(_FlatParams):
         w = params["weights"]
         return w @ m + params["bias"], w @ s @ w.T, w.T
 
+    def param_bounds(self, input_scale: np.ndarray, gain_limit: float) -> tuple[np.ndarray, np.ndarray]:
+        """Flat (low, high) bounds: ``|W_fj| <= gain_limit / input_scale_j``, ``|b_f| <= pi / 2``.
+
+        The sine squash is monotonic only on [-pi/2, pi/2]: unbounded, the optimiser finds gains whose
+        pre-squash swings over several periods, a policy that fits the model's few trajectories and
+        flies nothing else. With each input's spread (``input_scale``, e.g. its std in the data)
+        scaled to at most ``gain_limit`` rad, the squashed map stays close to monotonic.
+        """
+        scale = np.maximum(np.asarray(input_scale, float), 1e-9)
+        w = np.broadcast_to(gain_limit / scale, (self.action_dim, self.input_dim))
+        high = self.flatten({"weights": w, "bias": np.full(self.action_dim, np.pi / 2)})
+        return -high, high
+
     def export(self, params: Params) -> dict[str, np.ndarray]:
         """Arrays the numpy evaluator needs: weights (F, Dp), bias (F,)."""
         return {"weights": np.asarray(params["weights"], float), "bias": np.asarray(params["bias"], float)}

@@ -79,6 +79,19 @@ class LoopArrays(NamedTuple):
     init_cov: Any
     cost_target: Any
     cost_weights: Any
+    limit_low: Any
+    limit_high: Any
+    limit_weight: Any
+
+
+OPEN_LIMIT = 1e9
+"""Stands for "no limit" in ``limit_low``/``limit_high``: finite, so that Phi's gradient stays 0, not NaN."""
+
+
+def limit_probability(m: Any, s: Any, low: Any, high: Any) -> Any:
+    """Sum over states of P(x_i < low_i) + P(x_i > high_i) under the marginals of x ~ N(m, S)."""
+    sd = jnp.sqrt(jnp.maximum(jnp.diag(s), 1e-12))
+    return jnp.sum(jax.scipy.stats.norm.cdf((low - m) / sd) + jax.scipy.stats.norm.cdf((m - high) / sd))
 
 
 def step_moments(
@@ -117,7 +130,8 @@ def _scan(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, 
         m2, s2, mu, su = step_moments(policy, spec, params, post, arr.u_max, m, s, weights)
         mz, sz = augment_moments(m2, s2, spec.angle_indices)
         c_mean, c_var = saturating_cost_moments(mz, sz, arr.cost_target, arr.cost_weights)
-        return (m2, s2), (m2, s2, mu, su, c_mean, c_var)
+        p_out = limit_probability(m2, s2, arr.limit_low, arr.limit_high)
+        return (m2, s2), (m2, s2, mu, su, c_mean, c_var, p_out)
 
     # remat: the backward pass recomputes each step from the carried (m, S), so memory stays O(H D^2)
     # plus one step's working set, whatever the horizon
@@ -126,13 +140,19 @@ def _scan(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, 
 
 
 def expected_return(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, arr: LoopArrays) -> Any:
-    """``sum_{t=1..H} gamma^(t-1) E[c(x_t)]`` (scalar, traced)."""
-    costs = _scan(policy, spec, params, post, arr)[4]
-    return jnp.sum(spec.discount ** jnp.arange(spec.horizon) * costs)
+    """``sum_{t=1..H} gamma^(t-1) (E[c(x_t)] + w P(x_t outside the limits))`` (scalar, traced).
+
+    The penalty term is zero unless ``limit_weight`` is set (``PilcoConfig.state_limits``); the
+    probability is the sum of the per-state marginal tail masses (a union bound).
+    """
+    out = _scan(policy, spec, params, post, arr)
+    return jnp.sum(spec.discount ** jnp.arange(spec.horizon) * (out[4] + arr.limit_weight * out[6]))
 
 
 def trajectory(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, arr: LoopArrays) -> dict[str, Any]:
     """Predicted trajectory (traced): state means (H, D), covs (H, D, D) of x_1..x_H, action
-    means (H, F) / covs (H, F, F) of u_0..u_{H-1}, cost mean and variance (H,)."""
-    m, s, mu, su, cm, cv = _scan(policy, spec, params, post, arr)
-    return {"state_mean": m, "state_cov": s, "action_mean": mu, "action_cov": su, "cost_mean": cm, "cost_var": cv}
+    means (H, F) / covs (H, F, F) of u_0..u_{H-1}, cost mean and variance (H,), and the probability
+    mass outside the state limits (H,)."""
+    m, s, mu, su, cm, cv, p_out = _scan(policy, spec, params, post, arr)
+    return {"state_mean": m, "state_cov": s, "action_mean": mu, "action_cov": su, "cost_mean": cm, "cost_var": cv,
+            "limit_probability": p_out}

@@ -85,8 +85,8 @@ class _Section:
             raise self.fail(key, f"must be one of {', '.join(choices)}; got {value!r}")
         return value
 
-    def integer(self, key: str, *, lo: int = 1) -> int:
-        value = self.raw(key)
+    def integer(self, key: str, *, lo: int = 1, default: Any = _MISSING) -> int:
+        value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(key, f"expected an integer, got {type(value).__name__} {value!r}")
         if value < lo:
@@ -204,6 +204,9 @@ def _read_policy(sec: _Section, kind: str) -> PolicySpec:
         action_min=sec.vector("action_min", len(actions)), action_max=sec.vector("action_max", len(actions)),
         cost_target=sec.vector("cost_target", len(state)), cost_weights=sec.vector("cost_weights", len(state)),
         sparse_gp_limit=sec.integer("sparse_gp_limit"),
+        policy_kind=sec.text("policy_kind", "rbf", choices=("rbf", "linear")),
+        inducing_points=sec.integer("inducing_points", default=200),
+        smoothing_s=sec.num("smoothing_s", 1.5, lo=0.0),
     )  # fmt: skip
     sec.close()
     fin_max = math.degrees(MAX_FIN_ANGLE_RAD)

@@ -102,7 +102,8 @@ class EnvelopeSpec:
 @dataclass(frozen=True)
 class PolicySpec:
     """What PILCO learns: state error names, actions and their limits, saturating-cost target and
-    diagonal weights (1/unit^2 of each state), and the sparse-GP size limit (points)."""
+    diagonal weights (1/unit^2 of each state), the sparse-GP size limit (points) and its number of
+    inducing points, the smoothing of logged features for training (s), and the policy's form: ``rbf`` (PILCO's RBF network) or ``linear`` (a saturated linear state feedback)."""
 
     state_names: tuple[str, ...]
     actions: tuple[str, ...]
@@ -111,6 +112,9 @@ class PolicySpec:
     cost_target: tuple[float, ...]
     cost_weights: tuple[float, ...]
     sparse_gp_limit: int
+    policy_kind: str = "rbf"
+    inducing_points: int = 200
+    smoothing_s: float = 1.5
 
 
 @dataclass(frozen=True)

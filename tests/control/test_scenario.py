@@ -37,13 +37,13 @@ def test_waypoint_matches_the_paper() -> None:
     assert sc.waypoints is not None and sc.waypoints.desired_surge_m_s == 1.2
     assert (sc.waypoints.switch_radius_m, sc.waypoints.stop_radius_m) == (3.0, 1.0)
     assert sc.envelope.max_heading_change_rad == pytest.approx(math.pi)
-    assert sc.policy.state_names == ("e_psi", "e_theta", "e_u") and sc.policy.sparse_gp_limit == 1000
+    assert sc.policy.state_names == ("e_psi", "e_theta", "e_u") and sc.policy.sparse_gp_limit == 400 and sc.policy.inducing_points == 200
     assert sc.policy.actions == ("propeller_rpm", "elevator_rad", "rudder_rad")
 
 
 def test_depth_variants_match_the_paper() -> None:
     sc = load_scenario("depth")
-    assert sc.policy.state_names == ("e_psi", "e_theta", "e_u", "e_z") and sc.policy.sparse_gp_limit == 1500
+    assert sc.policy.state_names == ("e_psi", "e_theta", "e_u", "e_z") and sc.policy.sparse_gp_limit == 400
     assert sc.targets("train") == ((40.0, 40.0, 5.0),)
     assert sc.targets("test") == ((30.0, 30.0, 5.0), (90.0, 100.0, 5.0))
     assert sc.waypoints is not None and sc.waypoints.hold_depth_m == 5.0
@@ -59,7 +59,7 @@ def test_path_matches_the_paper() -> None:
     assert sc.path.timed_path().position(0.0) == pytest.approx([60.0, 0.0, 2.0])
     assert sc.path.duration_s == 100.0 and sc.training.duration_s == 20.0
     assert (sc.los.gains.delta_y_m, sc.los.gains.k_y, sc.los.max_speed_m_s) == (150.0, 1.0, 2.5)
-    assert sc.policy.state_names == ("e_mu", "e_upsilon", "e_chi") and sc.policy.sparse_gp_limit == 1500
+    assert sc.policy.state_names == ("e_mu", "e_upsilon", "e_chi") and sc.policy.sparse_gp_limit == 400
     assert sc.targets("test") == ()
 
 
@@ -118,6 +118,8 @@ BROKEN = [
     ("waypoint", "policy.action_max", [3500.0, 0.3, 0.3], r"propeller_rpm limits"),
     ("waypoint", "policy.actions", ["propeller_rpm", "rudder_rad", "rudder_rad"], r"names repeat"),
     ("waypoint", "policy.sparse_gp_limit", 1000.5, r"sparse_gp_limit: expected an integer"),
+    ("waypoint", "policy.inducing_points", 0, r"inducing_points: must be >= 1"),
+    ("waypoint", "policy.policy_kind", "mlp", r"policy_kind: must be one of rbf, linear"),
     ("waypoint", "envelope.geofence_min_m", [200.0, -50.0, -1.0], r"geofence_min_m: must be below"),
     ("waypoint", "controller.fin_limit_deg", 35.0, r"fin_limit_deg: exceeds the protocol's 30 deg"),
     ("waypoint", "controller.loops.speed.out_min", 4000.0,

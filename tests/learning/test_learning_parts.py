@@ -14,7 +14,9 @@ from hil.cli import main
 from hil.commands.compose import make_link
 from hil.episode.session import run_dive
 from hil.learning.controllers import ExploreController
-from hil.learning.dataset import episode_data, run_dataset, transitions
+import dataclasses
+
+from hil.learning.dataset import episode_data, run_dataset, smooth_features, transitions
 from hil.learning.runstate import RunDirError, RunState
 from hil.learning.spec import learning_spec, saturating_cost
 from hil.learning.train import BreachLimit, breach_probability, initial_distribution
@@ -71,6 +73,29 @@ def test_dataset_from_a_real_dive_matches_the_log(explore_log: Path, spec) -> No
     assert np.allclose(x1[:-1, 1:], x0[1:, 1:]), "x' of one transition is x of the next (non-angle entries)"
     cost = saturating_cost(data.states, spec)
     assert np.all((0 <= cost) & (cost <= 1))
+
+
+def test_smoothing_removes_noise_but_keeps_the_motion_and_the_commands(spec) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(0)
+    t = np.arange(120) * spec.dt_s
+    truth = np.stack([wrap_pi(3.0 + 0.05 * t), 0.3 * np.sin(0.5 * t), 0.5 - 0.02 * t, 0.1 * np.cos(t),
+                      0.05 * t / t[-1], np.zeros_like(t)], axis=1)  # e_psi crosses +pi at t ~ 2.8 s
+    noisy = truth + 0.07 * rng.standard_normal(truth.shape)
+    noisy[:, 5] = rng.uniform(-1, 1, len(t))  # prev.propeller_rpm: an exact command, never smoothed
+    noisy[60] = np.nan  # a lost tick splits the runs
+    out = smooth_features(noisy, spec)
+    assert np.array_equal(out[:, 5], noisy[:, 5], equal_nan=True) and np.isnan(out[60]).all()
+    ok = np.isfinite(noisy).all(axis=1)
+    err_raw = np.abs(wrap_pi(noisy[ok, :5] - truth[ok, :5])).mean()
+    err_smooth = np.abs(wrap_pi(out[ok, :5] - truth[ok, :5])).mean()
+    assert err_smooth < 0.6 * err_raw, (err_smooth, err_raw)
+    assert np.all(np.abs(out[ok, 0]) <= np.pi), "angle errors stay wrapped"
+    off = smooth_features(noisy, dataclasses.replace(spec, smoothing_s=0.0))
+    assert np.array_equal(off, noisy, equal_nan=True)
+
+
+def wrap_pi(a):  # type: ignore[no-untyped-def]
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 def test_truncated_log_still_contributes_and_says_so(explore_log: Path, spec, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

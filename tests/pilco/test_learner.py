@@ -97,3 +97,25 @@ def test_continue_from_a_saved_policy(tmp_path: Path) -> None:
     assert not np.allclose(second.numpy_policy()(x), first.numpy_policy()(x))
     second.set_policy(load_policy(tmp_path / "p.json"))
     np.testing.assert_allclose(second.numpy_policy()(x), first.numpy_policy()(x), rtol=1e-8)
+
+
+def test_linear_policy_gains_stay_within_their_input_scaled_bounds() -> None:
+    """With a tight gain limit the optimiser must stop at the box; without one it goes beyond it."""
+    env, rng = PointMass(4), np.random.default_rng(5)
+    ds = Dataset(2, 1)
+    for _ in range(2):
+        x = env.reset()
+        for _ in range(15):
+            u = rng.uniform(-1, 1, 1)
+            x_next = env.step(u)
+            ds.add_transitions(x[None], u[None], x_next[None])
+            x = x_next
+    scale = ds.states.std(axis=0)
+    results = {}
+    for limit in (0.05, None):
+        learner = PilcoLearner(_config(linear_gain_limit=limit), dataset=ds)
+        learner.fit_model()
+        learner.improve_policy()
+        results[limit] = np.abs(learner.params["weights"][0]) * scale
+    assert np.all(results[0.05] <= 0.05 + 1e-9)
+    assert np.max(results[None]) > 0.05, "the unbounded optimum lies outside the tight box"

@@ -134,3 +134,38 @@ def test_bad_matrices_raise_specific_errors() -> None:
             SPEC,
             _arrays(np.diag([0.05, 0.1])),
         )
+
+
+def test_state_limit_penalty_is_the_tail_mass_and_steers_the_optimiser() -> None:
+    """The penalty adds w * P(x outside its box) per step: checked against the Gaussian tails, its
+    gradient against finite differences, and optimising with it lowers the predicted tail mass."""
+    from scipy.stats import norm
+
+    post, params = _model(), _params()
+    s0 = np.diag([0.05, 0.1])
+    w = np.diag([1.0, 0.0, 0.5, 0.5])
+    args = (SPEC, U_MAX, np.array([0.2, 0.5]), s0, augment(np.array([0.0, np.pi]), (1,)), w)
+    limits = ((0, -np.inf, 0.25),)  # one-sided: x0 must stay below 0.25
+    plain, penalised = loop_arrays(*args), loop_arrays(*args, state_limits=limits, limit_weight=3.0)
+    traj = predict_trajectory(POLICY, params, post, SPEC, penalised)
+    tail = norm.sf((0.25 - traj["state_mean"][:, 0]) / np.sqrt(traj["state_cov"][:, 0, 0]))
+    np.testing.assert_allclose(traj["limit_probability"], tail, rtol=1e-9, atol=1e-12)
+    v0, _ = evaluate_policy(POLICY, params, post, SPEC, plain)
+    v1, g = evaluate_policy(POLICY, params, post, SPEC, penalised, with_grad=True)
+    assert tail.sum() > 0.05, "the test needs a limit the rollout actually reaches"
+    assert v1 == pytest.approx(v0 + 3.0 * tail.sum(), rel=1e-9)
+    flat = POLICY.flatten(params)
+    rng = np.random.default_rng(5)
+    for k in rng.choice(len(flat), 3, replace=False):
+        e = np.zeros_like(flat)
+        e[k] = 1e-6
+        vp, _ = evaluate_policy(POLICY, POLICY.unflatten(flat + e), post, SPEC, penalised)
+        vm, _ = evaluate_policy(POLICY, POLICY.unflatten(flat - e), post, SPEC, penalised)
+        assert g[k] == pytest.approx((vp - vm) / 2e-6, rel=1e-4, abs=1e-7)
+    free = optimise_policy(POLICY, params, post, SPEC, plain, maxiter=30)
+    held = optimise_policy(POLICY, params, post, SPEC, penalised, maxiter=30)
+    p_free = predict_trajectory(POLICY, free.params, post, SPEC, penalised)["limit_probability"].sum()
+    p_held = predict_trajectory(POLICY, held.params, post, SPEC, penalised)["limit_probability"].sum()
+    assert p_held < p_free, (p_held, p_free)
+    with pytest.raises(ConfigError, match="state limit"):
+        loop_arrays(*args, state_limits=((5, 0.0, 1.0),), limit_weight=1.0)
