@@ -3,8 +3,8 @@
     python examples/cartpole.py [--trials 15] [--seed 1] [--maxiter 150]
 
 Settings as in PILCO's ``scenarios/cartPole/settings_cp.m``: dt 0.1 s, horizon 40 (4 s), u_max 10 N,
-x0 ~ N(0, 0.1^2 I), 10 RBF centres, one random episode, cost width 0.25 m on the pole tip, target
-upright (theta = pi), measurement noise std 0.01. State [x, dx, dtheta, theta]; theta is an angle
+x0 ~ N(0, 0.1^2 I), 10 RBF centres squashed by gSat, one random episode, cost width 0.25 m on the pole
+tip, target upright (theta = pi), measurement noise std 0.01. State [x, dx, dtheta, theta]; theta is an angle
 (the policy and the model see sin/cos of it). Success: the pole tip stays within 0.2 m of the upright target
 for the last second of an episode.
 """
@@ -89,6 +89,8 @@ def config(seed: int = 1, maxiter: int = 100) -> PilcoConfig:
         policy_kind="rbf",
         n_centres=10,
         policy_lengthscales=np.array([1.0, 1.0, 1.0, 0.7, 0.7]),
+        # MATLAB's gSat: with the sine squash (seed 1) the actual cost of trials 2-4 stayed 34-35
+        policy_squash="sat",
         # FITC above 250 points keeps each policy gradient ~0.5 s (MATLAB: FITC with 300 inducing points)
         gp=GPFitConfig(restarts=1, maxiter=150, sparse_threshold=250, n_inducing=200),
         policy_maxiter=maxiter,

@@ -68,6 +68,8 @@ class PilcoConfig:
         cost_target: (D,) target state; cost_weights: (Dz, Dz) W in z = [x, sin x_a, cos x_a].
         angle_indices, policy_inputs, dynamics_inputs, discount: see :class:`RolloutSpec`.
         policy_kind: "rbf" or "linear"; n_centres: RBF centres.
+        policy_squash: saturation of the policy output, "sin" (``u_max sin u0``) or "sat" (MATLAB
+            PILCO's gSat ``u_max (9 sin u0 + sin 3 u0) / 8``: full force over a wider band of u0).
         gp: GP fit settings (restarts, noise floor, curbs, sparse threshold, inducing points).
         policy_maxiter: L-BFGS-B iterations per improvement; policy_time_budget: optional wall-clock
             cap (s) on one improvement.
@@ -94,6 +96,7 @@ class PilcoConfig:
     policy_kind: str = "rbf"
     n_centres: int = 10
     policy_lengthscales: Any = None
+    policy_squash: str = "sin"
     gp: GPFitConfig = field(default_factory=GPFitConfig)
     policy_maxiter: int = 100
     policy_time_budget: float | None = None
@@ -157,9 +160,11 @@ class PilcoLearner:
         self.rng = np.random.default_rng(config.seed)
         dp = self.spec.policy_input_dim
         if config.policy_kind == "rbf":
-            self.policy: RBFPolicy | LinearPolicy = RBFPolicy(dp, config.action_dim, config.n_centres)
+            self.policy: RBFPolicy | LinearPolicy = RBFPolicy(
+                dp, config.action_dim, config.n_centres, squash=config.policy_squash
+            )
         elif config.policy_kind == "linear":
-            self.policy = LinearPolicy(dp, config.action_dim)
+            self.policy = LinearPolicy(dp, config.action_dim, squash=config.policy_squash)
         else:
             raise ConfigError(f"policy_kind must be 'rbf' or 'linear', got {config.policy_kind!r}")
         mz = augment(np.asarray(config.init_mean, float), config.angle_indices)
@@ -186,6 +191,7 @@ class PilcoLearner:
             u_max=np.asarray(self.config.u_max, float),
             arrays=self.policy.export(self.params),
             metadata=meta,
+            squash=self.config.policy_squash,
         )
 
     def set_policy(self, policy: NumpyPolicy) -> None:
@@ -194,17 +200,19 @@ class PilcoLearner:
         RBF pseudo-targets are recovered exactly as ``(K_f + noise_var I) beta_f``.
 
         Raises:
-            ConfigError: the policy's kind or shapes do not match this learner.
+            ConfigError: the policy's kind, squash or shapes do not match this learner.
         """
-        same = (policy.kind, policy.state_dim, policy.action_dim, policy.angle_indices, policy.policy_inputs) == (
+        saved = (policy.kind, policy.squash, policy.state_dim, policy.action_dim)
+        same = (*saved, policy.angle_indices, policy.policy_inputs) == (
             self.config.policy_kind,
+            self.config.policy_squash,
             self.config.state_dim,
             self.config.action_dim,
             self.spec.angle_indices,
             tuple(self.spec.policy_inputs),  # type: ignore[arg-type]
         )
         if not same:
-            raise ConfigError("saved policy does not match this learner (kind, dimensions or inputs)")
+            raise ConfigError("saved policy does not match this learner (kind, squash, dimensions or inputs)")
         arr = policy.arrays
         if isinstance(self.policy, LinearPolicy):
             self.params = {"weights": arr["weights"].copy(), "bias": arr["bias"].copy()}

@@ -134,6 +134,22 @@ def squash_moments(m: Any, s: Any, u_max: Any) -> Moments:
     return sin_moments(m, s, np.arange(f), jnp.zeros(f), u_max)
 
 
+def sat_moments(m: Any, s: Any, u_max: Any) -> Moments:
+    """Saturation ``u = u_max (9 sin x + sin 3x) / 8`` of an (F,) Gaussian (MATLAB PILCO's gSat).
+
+    Flatter than a sine near +-pi/2 (full force over a wider band of x) and steeper at 0.
+    Moments of ``y = [x, 3x]`` under the sine, then the weighted sum of the two halves.
+    """
+    f = m.shape[0]
+    eye = jnp.eye(f)
+    lift = jnp.concatenate([eye, 3.0 * eye], axis=1)  # (F, 2F): x -> [x, 3x]
+    amp = jnp.concatenate([9.0 * u_max, u_max]) / 8.0
+    m2, v2, c2 = sin_moments(lift.T @ m, lift.T @ s @ lift, np.arange(2 * f), jnp.zeros(2 * f), amp)
+    total = jnp.concatenate([eye, eye], axis=1)  # (F, 2F): sum the two halves
+    # C = S^-1 cov[x, u]: by Stein's lemma E[du/dx] = lift E[du/dy], so no inverse of the singular lifted S
+    return total @ m2, total @ v2 @ total.T, lift @ c2 @ total.T
+
+
 def trig_moments(m: Any, s: Any, angle_idx: tuple[int, ...]) -> Moments:
     """Moments of ``[sin x_a..., cos x_a...]`` for the angle indices (gTrig); cos x = sin(x + pi/2)."""
     k = len(angle_idx)

@@ -1,8 +1,9 @@
-"""Policies: an RBF network (a deterministic GP) and a linear map, both before the sine squash.
+"""Policies: an RBF network (a deterministic GP) and a linear map, both before the saturating squash.
 
 A policy object is a small hashable description (shapes only, usable as a ``jit`` static
 argument); its trainable parameters are a dict of arrays, flattened in a fixed key order.
-Unsquashed output ``u0``; the applied action is ``u_max * sin(u0)`` (see :func:`action_moments`).
+Unsquashed output ``u0``; the applied action is ``u_max * sin(u0)`` or, with ``squash="sat"``,
+``u_max * (9 sin u0 + sin 3 u0) / 8`` (see :func:`action_moments`).
 """
 
 from __future__ import annotations
@@ -13,12 +14,21 @@ from typing import Any
 import numpy as np
 
 from hil.pilco._jax import jax, jnp
+from hil.pilco.errors import ConfigError
 from hil.pilco.kernels import se_ard
 from hil.pilco.linalg import cho_solve, cholesky
-from hil.pilco.moments import Moments, gp_moments, squash_moments
+from hil.pilco.moments import Moments, gp_moments, sat_moments, squash_moments
 from hil.pilco.posterior import GPPosterior
 
 Params = dict[str, Any]
+
+#: Saturations of the policy output: name -> moments of the squashed action (numpy twin in policy_file).
+SQUASH_MOMENTS = {"sin": squash_moments, "sat": sat_moments}
+
+
+def _check_squash(squash: str) -> None:
+    if squash not in SQUASH_MOMENTS:
+        raise ConfigError(f"squash must be one of {sorted(SQUASH_MOMENTS)}, got {squash!r}")
 
 
 class _FlatParams:
@@ -58,6 +68,10 @@ class RBFPolicy(_FlatParams):
     action_dim: int
     n_centres: int = 10
     noise_var: float = 1e-4
+    squash: str = "sin"
+
+    def __post_init__(self) -> None:
+        _check_squash(self.squash)
 
     def param_shapes(self) -> dict[str, tuple[int, ...]]:
         """Shapes of the trainable arrays."""
@@ -108,6 +122,10 @@ class LinearPolicy(_FlatParams):
 
     input_dim: int
     action_dim: int
+    squash: str = "sin"
+
+    def __post_init__(self) -> None:
+        _check_squash(self.squash)
 
     def param_shapes(self) -> dict[str, tuple[int, ...]]:
         """Shapes of the trainable arrays."""
@@ -145,7 +163,11 @@ Policy = RBFPolicy | LinearPolicy
 
 
 def action_moments(policy: Policy, params: Params, m: Any, s: Any, u_max: Any) -> Moments:
-    """Moments of the squashed action ``u_max sin(pi(x))`` at x ~ N(m, S): M (F,), V (F, F), C (Dp, F)."""
+    """Moments of the squashed action (``u_max sin(pi(x))`` or gSat, per ``policy.squash``) at x ~ N(m, S).
+
+    Returns:
+        M (F,), V (F, F), C (Dp, F).
+    """
     m0, v0, c0 = policy.moments(params, m, s)
-    mu, vu, cu = squash_moments(m0, v0, u_max)
+    mu, vu, cu = SQUASH_MOMENTS[policy.squash](m0, v0, u_max)
     return mu, vu, c0 @ cu

@@ -10,6 +10,9 @@ File layout::
      "state_dim": D, "action_dim": F, "angle_indices": [...], "policy_inputs": [...],
      "u_max": [F floats], "arrays": {...}, "metadata": {...}, "sha256": "<hex of the rest>"}
 
+plus ``"squash": "sat"`` for a gSat policy; without the key the squash is the sine (so sine
+policies are written exactly as before).
+
 Arrays: rbf: centres (N, Dp), beta (N, F), lengthscales (F, Dp); linear: weights (F, Dp), bias (F,).
 """
 
@@ -17,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,6 +52,14 @@ _REQUIRED = (
 _ARRAYS = {"rbf": ("centres", "beta", "lengthscales"), "linear": ("weights", "bias")}
 
 
+def _sat(u0: np.ndarray) -> np.ndarray:
+    return (9.0 * np.sin(u0) + np.sin(3.0 * u0)) / 8.0
+
+
+#: Unit saturations of the unsquashed output (the moment-matched twins are in hil.pilco.policy).
+SQUASHES: dict[str, Callable[[np.ndarray], np.ndarray]] = {"sin": np.sin, "sat": _sat}
+
+
 def augment(x: np.ndarray, angle_indices: tuple[int, ...] | list[int]) -> np.ndarray:
     """``z = [x, sin x_a, cos x_a]`` for states x (..., D); ``z = x`` without angles."""
     x = np.asarray(x, dtype=np.float64)
@@ -69,6 +81,7 @@ class NumpyPolicy:
     u_max: np.ndarray
     arrays: dict[str, np.ndarray]
     metadata: dict[str, Any] = field(default_factory=dict)
+    squash: str = "sin"
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -91,14 +104,14 @@ class NumpyPolicy:
         return out if p.ndim == 2 else out[0]
 
     def __call__(self, state: np.ndarray) -> np.ndarray:
-        """Action ``u_max * sin(pi(z))`` (F,) for a state (D,) (also vectorised over (N, D)).
+        """Action ``u_max * squash(pi(z))`` (F,) for a state (D,) (also vectorised over (N, D)).
 
         Raises:
             ConfigError: the state has the wrong dimension or is not finite.
         """
         if not np.all(np.isfinite(state)):
             raise ConfigError("policy input state is not finite")
-        return self.u_max * np.sin(self.unsquashed(state))
+        return self.u_max * SQUASHES[self.squash](self.unsquashed(state))
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document (with its hash)."""
@@ -114,6 +127,8 @@ class NumpyPolicy:
             "arrays": {k: v.tolist() for k, v in self.arrays.items()},
             "metadata": self.metadata,
         }
+        if self.squash != "sin":
+            body["squash"] = self.squash
         body["sha256"] = content_hash(body)
         return body
 
@@ -126,6 +141,8 @@ def content_hash(doc: dict[str, Any]) -> str:
 
 
 def _validate(p: NumpyPolicy) -> None:
+    if p.squash not in SQUASHES:
+        raise PolicyFileFormatError(f"unknown squash {p.squash!r} (expected one of {sorted(SQUASHES)})")
     if p.kind not in _ARRAYS:
         raise PolicyFileFormatError(f"unknown policy kind {p.kind!r} (expected one of {sorted(_ARRAYS)})")
     missing = [k for k in _ARRAYS[p.kind] if k not in p.arrays]
@@ -188,6 +205,7 @@ def policy_from_dict(doc: Any) -> NumpyPolicy:
             u_max=np.asarray(doc["u_max"], dtype=np.float64),
             arrays=arrays,
             metadata=dict(doc["metadata"]),
+            squash=str(doc.get("squash", "sin")),
         )
     except (TypeError, ValueError) as exc:
         if isinstance(exc, PolicyFileFormatError):

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from hil.pilco.dataset import Dataset
+from hil.pilco.errors import ConfigError
 from hil.pilco.gp import GPFitConfig
 from hil.pilco.learner import PilcoConfig, PilcoLearner, run_pilco
 from hil.pilco.policy_file import load_policy
@@ -119,3 +122,14 @@ def test_linear_policy_gains_stay_within_their_input_scaled_bounds() -> None:
         results[limit] = np.abs(learner.params["weights"][0]) * scale
     assert np.all(results[0.05] <= 0.05 + 1e-9)
     assert np.max(results[None]) > 0.05, "the unbounded optimum lies outside the tight box"
+
+
+def test_sat_squash_policy_and_mismatched_squash(tmp_path: Path) -> None:
+    sine = replace(_config(), policy_kind="rbf", n_centres=4)
+    learner = PilcoLearner(replace(sine, policy_squash="sat"))
+    assert learner.policy.squash == "sat" and learner.numpy_policy().squash == "sat"
+    learner.save_policy(tmp_path / "sat.json")
+    with pytest.raises(ConfigError, match="squash"):
+        PilcoLearner(sine).set_policy(load_policy(tmp_path / "sat.json"))
+    with pytest.raises(ConfigError, match="squash"):
+        PilcoLearner(replace(sine, policy_squash="tanh"))

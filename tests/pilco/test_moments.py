@@ -8,6 +8,7 @@ from hil.pilco._jax import jax, jnp
 from hil.pilco.moments import (
     augment_moments,
     gp_moments_jit,
+    sat_moments,
     sin_moments,
     squash_moments,
     trig_moments,
@@ -50,6 +51,16 @@ def test_squash_moments_match_monte_carlo() -> None:
     mean, cov, c = _np(*jax.jit(squash_moments)(jnp.asarray(m), jnp.asarray(s), jnp.asarray(u_max)))
     x = rng.multivariate_normal(m, s, size=N_MC)
     check_moments_mc(x, m, u_max * np.sin(x), mean, cov, c, s, "gSin")
+
+
+def test_sat_moments_match_monte_carlo() -> None:
+    rng = np.random.default_rng(4)
+    m = np.array([1.3, -0.4, 2.2])
+    s = random_spd(rng, 3, 0.7)
+    u_max = np.array([10.0, 1.0, 3.0])
+    mean, cov, c = _np(*jax.jit(sat_moments)(jnp.asarray(m), jnp.asarray(s), jnp.asarray(u_max)))
+    x = rng.multivariate_normal(m, s, size=N_MC)
+    check_moments_mc(x, m, u_max * (9 * np.sin(x) + np.sin(3 * x)) / 8, mean, cov, c, s, "gSat")
 
 
 def test_trig_moments_match_monte_carlo() -> None:

@@ -59,6 +59,22 @@ def test_linear_round_trip(tmp_path: Path) -> None:
     assert load_policy(tmp_path / "lin.json")(x) == pytest.approx(np.sin(0.05 - 0.2 + 0.6 + 0.1))
 
 
+def test_sat_squash_round_trip_and_sine_files_unchanged(tmp_path: Path) -> None:
+    sine = _rbf_policy()
+    sat = NumpyPolicy(**{**sine.__dict__, "squash": "sat"})
+    assert "squash" not in sine.to_dict()  # sine policies keep the original layout and hash
+    save_policy(tmp_path / "s.json", sat)
+    back = load_policy(tmp_path / "s.json")
+    x = np.array([0.3, 2.9])
+    u0 = sine.unsquashed(x)
+    assert back.squash == "sat"
+    np.testing.assert_array_equal(back(x), sat(x))
+    np.testing.assert_allclose(back(x), sine.u_max * (9 * np.sin(u0) + np.sin(3 * u0)) / 8, rtol=1e-12)
+    assert not np.allclose(back(x), sine(x))
+    with pytest.raises(PolicyFileFormatError, match="unknown squash"):
+        NumpyPolicy(**{**sine.__dict__, "squash": "tanh"})
+
+
 def test_importing_the_evaluator_does_not_import_jax(tmp_path: Path) -> None:
     save_policy(tmp_path / "p.json", _rbf_policy())
     code = (
