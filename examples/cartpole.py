@@ -11,12 +11,15 @@ for the last second of an episode.
 
 from __future__ import annotations
 
-import argparse
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 
-from hil.pilco import GPFitConfig, PilcoConfig, TrialRecord, run_pilco
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _swingup import RK4Env, main  # noqa: E402
+
+from hil.pilco import GPFitConfig, PilcoConfig  # noqa: E402
 
 L_POLE, M_POLE, M_CART, FRICTION, G = 0.5, 0.5, 0.5, 0.1, 9.82
 DT, HORIZON, U_MAX, WIDTH = 0.1, 40, 10.0, 0.25
@@ -34,34 +37,9 @@ def cartpole_rhs(z: np.ndarray, f: float) -> np.ndarray:
     return np.array([dx, ddx, ddth, dth])
 
 
-class CartPole:
-    """Environment: RK4 with zero-order-hold force over dt, noisy observations."""
-
-    def __init__(self, seed: int = 0, noise_std: float = 0.01, substeps: int = 10) -> None:
-        self.rng = np.random.default_rng(seed)
-        self.noise_std = noise_std
-        self.substeps = substeps
-        self.z = np.zeros(4)
-
-    def _observe(self) -> np.ndarray:
-        return self.z + self.noise_std * self.rng.standard_normal(4)
-
-    def reset(self) -> np.ndarray:
-        self.z = 0.1 * self.rng.standard_normal(4)
-        return self._observe()
-
-    def step(self, action: np.ndarray) -> np.ndarray:
-        f = float(np.clip(action[0], -U_MAX, U_MAX))
-        h = DT / self.substeps
-        z = self.z
-        for _ in range(self.substeps):
-            k1 = cartpole_rhs(z, f)
-            k2 = cartpole_rhs(z + 0.5 * h * k1, f)
-            k3 = cartpole_rhs(z + 0.5 * h * k2, f)
-            k4 = cartpole_rhs(z + h * k3, f)
-            z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self.z = z
-        return self._observe()
+def make_env(seed: int) -> RK4Env:
+    """The cart-pole, pole hanging down, observed with noise std 0.01."""
+    return RK4Env(cartpole_rhs, 4, dt=DT, u_max=U_MAX, init_std=0.1, seed=seed)
 
 
 def tip_distance(states: np.ndarray) -> np.ndarray:
@@ -103,36 +81,5 @@ def success(states: np.ndarray) -> bool:
     return bool(np.all(tip_distance(states[-10:]) < 0.2))
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trials", type=int, default=15)
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--maxiter", type=int, default=150)
-    args = ap.parse_args()
-    t0 = time.perf_counter()
-
-    def report(rec: TrialRecord) -> None:
-        assert rec.states is not None
-        d = tip_distance(rec.states)
-        print(
-            f"trial {rec.trial:2d}: data {rec.n_points:4d} ({rec.model_kind}), fit {rec.fit_seconds:5.1f} s, "
-            f"opt {rec.opt.seconds:5.1f} s ({rec.opt.n_evals} evals), predicted cost {rec.opt.value:6.2f}, "
-            f"actual {rec.episode_cost:6.2f}, final tip distance {d[-1]:.3f} m, "
-            f"{'SUCCESS' if success(rec.states) else 'not yet'}  [{time.perf_counter() - t0:.0f} s]",
-            flush=True,
-        )
-
-    learner = run_pilco(
-        CartPole(seed=args.seed), config(args.seed, args.maxiter), args.trials, success=success, callback=report
-    )
-    last = learner.history[-1]
-    ok = last.states is not None and success(last.states)
-    experience = (len(learner.history) + 1) * HORIZON * DT
-    print(
-        f"{'solved' if ok else 'NOT solved'} after {len(learner.history)} trials "
-        f"({experience:.0f} s of experience incl. the random episode), {time.perf_counter() - t0:.0f} s wall"
-    )
-
-
 if __name__ == "__main__":
-    main()
+    main(__doc__, make_env, config, tip_distance, success, horizon=HORIZON, dt=DT)

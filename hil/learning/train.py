@@ -62,7 +62,10 @@ class TrainReport:
 
 
 POLICY_TIME_BUDGET_S = 40.0
-"""Wall-clock budget of one policy optimisation, s (the issue's target is 60 s per training iteration)."""
+"""Wall-clock budget of the policy optimisation of one training, s, penalised re-optimisation
+included (the target is about 60 s per training iteration)."""
+MIN_PENALISED_BUDGET_S = 15.0
+"""The penalised re-optimisation gets what is left of the budget, but at least this, s."""
 
 
 LIMIT_PENALTY = 5.0
@@ -72,7 +75,8 @@ re-optimisation: a step surely outside costs as much as five steps at the cost's
 
 def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, *, seed: int,
                  policy_maxiter: int = 40, n_centres: int = 10,
-                 limits: list[BreachLimit] | None = None, limit_weight: float = 0.0) -> PilcoConfig:
+                 limits: list[BreachLimit] | None = None, limit_weight: float = 0.0,
+                 time_budget_s: float = POLICY_TIME_BUDGET_S) -> PilcoConfig:
     """The PILCO settings for a scenario (sparse above the scenario's limit; limits penalised if weighted)."""
     return PilcoConfig(
         state_dim=spec.state_dim, action_dim=spec.action_dim, horizon=spec.horizon,
@@ -81,7 +85,7 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         cost_weights=np.diag(np.asarray(spec.cost_weights, float)),
         state_limits=tuple((lim.index, lim.low, lim.high) for lim in (limits or [])), limit_weight=limit_weight,
         dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres, policy_maxiter=policy_maxiter, seed=seed,
-        policy_time_budget=POLICY_TIME_BUDGET_S,
+        policy_time_budget=time_budget_s,
         gp=GPFitConfig(restarts=1, sparse_threshold=spec.sparse_limit, n_inducing=min(spec.n_inducing, spec.sparse_limit), seed=seed),
     )  # fmt: skip
 
@@ -197,7 +201,9 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         notes.append(f"predicted breach {p_breach:.3f} > {breach_threshold}: re-optimised with the probability "
                      f"of leaving the limits in the cost (weight {LIMIT_PENALTY:g} per step)")
         penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
-                                                      limits=limits, limit_weight=LIMIT_PENALTY), full)
+                                                      limits=limits, limit_weight=LIMIT_PENALTY,
+                                                      time_budget_s=max(MIN_PENALISED_BUDGET_S,
+                                                                        POLICY_TIME_BUDGET_S - res.seconds)), full)
         penalised_learner.model = model
         penalised_learner.params = learner.params
         penalised_learner.improve_policy()
