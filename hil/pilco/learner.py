@@ -31,7 +31,9 @@ from hil.pilco.dataset import Dataset
 from hil.pilco.errors import ConfigError
 from hil.pilco.gp import GPFitConfig, GPModel, fit_gp
 from hil.pilco.kernels import se_ard
+from hil.pilco._jax import jnp
 from hil.pilco.linalg import JITTER
+from hil.pilco.moments import augment_moments
 from hil.pilco.optimise import (
     PolicyOptResult,
     evaluate_policy,
@@ -167,10 +169,13 @@ class PilcoLearner:
             self.policy = LinearPolicy(dp, config.action_dim, squash=config.policy_squash)
         else:
             raise ConfigError(f"policy_kind must be 'rbf' or 'linear', got {config.policy_kind!r}")
-        mz = augment(np.asarray(config.init_mean, float), config.angle_indices)
+        # Centres are drawn from the initial distribution of the policy's inputs, sin/cos of angles
+        # included with their true spread (MATLAB's gTrig): with the trig entries' variance left at
+        # zero every centre had the same sin/cos, and the centres' Gram matrix was near singular.
+        mz, cz = (np.asarray(a, float) for a in augment_moments(
+            jnp.asarray(config.init_mean, dtype=jnp.float64), jnp.asarray(config.init_cov, dtype=jnp.float64),
+            self.spec.angle_indices))
         pin = list(self.spec.policy_inputs)  # type: ignore[arg-type]
-        cz = np.diag(np.full(len(mz), 1e-12))
-        cz[: config.state_dim, : config.state_dim] = np.asarray(config.init_cov, float)
         kw = {} if config.policy_lengthscales is None else {"lengthscales": config.policy_lengthscales}
         self.params: Params = self.policy.init_params(
             self.rng, mz[pin], cz[np.ix_(pin, pin)] + 1e-12 * np.eye(len(pin)), **kw

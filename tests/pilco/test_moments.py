@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from hil.pilco._jax import jax, jnp
 from hil.pilco.moments import (
@@ -43,24 +44,18 @@ def test_gp_moments_at_deterministic_input_equal_prediction(toy_posterior) -> No
     np.testing.assert_allclose(np.diag(cov), var[0], rtol=1e-6, atol=1e-10)
 
 
-def test_squash_moments_match_monte_carlo() -> None:
+@pytest.mark.parametrize(
+    ("moments", "squash", "name"),
+    [(squash_moments, lambda x: np.sin(x), "gSin"), (sat_moments, lambda x: (9 * np.sin(x) + np.sin(3 * x)) / 8, "gSat")],
+)
+def test_squash_moments_match_monte_carlo(moments, squash, name) -> None:  # type: ignore[no-untyped-def]
     rng = np.random.default_rng(1)
     m = np.array([0.5, -1.2, 2.0])
     s = random_spd(rng, 3, 0.8)
     u_max = np.array([2.0, 0.5, 10.0])
-    mean, cov, c = _np(*jax.jit(squash_moments)(jnp.asarray(m), jnp.asarray(s), jnp.asarray(u_max)))
+    mean, cov, c = _np(*jax.jit(moments)(jnp.asarray(m), jnp.asarray(s), jnp.asarray(u_max)))
     x = rng.multivariate_normal(m, s, size=N_MC)
-    check_moments_mc(x, m, u_max * np.sin(x), mean, cov, c, s, "gSin")
-
-
-def test_sat_moments_match_monte_carlo() -> None:
-    rng = np.random.default_rng(4)
-    m = np.array([1.3, -0.4, 2.2])
-    s = random_spd(rng, 3, 0.7)
-    u_max = np.array([10.0, 1.0, 3.0])
-    mean, cov, c = _np(*jax.jit(sat_moments)(jnp.asarray(m), jnp.asarray(s), jnp.asarray(u_max)))
-    x = rng.multivariate_normal(m, s, size=N_MC)
-    check_moments_mc(x, m, u_max * (9 * np.sin(x) + np.sin(3 * x)) / 8, mean, cov, c, s, "gSat")
+    check_moments_mc(x, m, u_max * squash(x), mean, cov, c, s, name)
 
 
 def test_trig_moments_match_monte_carlo() -> None:
