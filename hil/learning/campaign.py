@@ -194,13 +194,16 @@ class Campaign:
 
     async def _train(self, iteration: int) -> TrainReport:
         self.hooks.on_stage(f"training policy {iteration}")
-        paths = sorted(self.state.root.glob("episodes/*.mcap"))
-        starts = np.array([i.states[0] for i in run_dataset(paths, self.spec)[1] if len(i.states)])
+        data, infos = run_dataset(sorted(self.state.root.glob("episodes/*.mcap")), self.spec)
+        starts = np.array([i.states[0] for i in infos if len(i.states)])
         if self.settings.get("model_data", "all") == "all":
             # The learned policies' test dives are real transitions too, and the only ones from the
-            # cruise regime (the 12-20 s training window starts slow): the dynamics model learns from them.
-            paths += sorted(self.state.root.glob("tests/*-policy.mcap"))
-        data, infos = run_dataset(paths, self.spec)
+            # cruise regime (the 12-20 s training window starts slow): the dynamics model learns from
+            # them, a training horizon's worth of each, so that they do not drown the learning dives.
+            tests, test_infos = run_dataset(sorted(self.state.root.glob("tests/*-policy.mcap")), self.spec,
+                                            max_per_log=self.spec.horizon)
+            data = tuple(np.concatenate([a, b]) for a, b in zip(data, tests))  # type: ignore[assignment]
+            infos += test_infos
         previous = self.state.root / "policies" / f"params-{iteration - 1:03d}.npz"
         previous_gp = self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz"
         stop = asyncio.Event()

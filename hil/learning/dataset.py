@@ -121,9 +121,12 @@ def transitions(data: EpisodeData, spec: LearningSpec) -> tuple[np.ndarray, np.n
     return x0, u0, x1
 
 
-def run_dataset(paths: list[Path], spec: LearningSpec) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], list[EpisodeData]]:
+def run_dataset(paths: list[Path], spec: LearningSpec, *, max_per_log: int | None = None,
+                ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], list[EpisodeData]]:
     """All transitions of a run's learning dives, and what each log contributed.
 
+    ``max_per_log``: keep at most this many transitions of each log, evenly spread over it (a long
+    test dive would otherwise outnumber every learning dive in the model's data).
     Unreadable logs are reported (note) and skipped, never fatal.
     """
     xs, us, ys, infos = [], [], [], []
@@ -136,6 +139,9 @@ def run_dataset(paths: list[Path], spec: LearningSpec) -> tuple[tuple[np.ndarray
             continue
         infos.append(data)
         x0, u0, x1 = transitions(data, spec)
+        if max_per_log is not None and len(x0) > max_per_log:
+            keep = np.linspace(0, len(x0) - 1, max_per_log).round().astype(int)
+            x0, u0, x1 = x0[keep], u0[keep], x1[keep]
         xs.append(x0)
         us.append(u0)
         ys.append(x1)

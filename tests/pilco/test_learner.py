@@ -133,3 +133,16 @@ def test_sat_squash_policy_and_mismatched_squash(tmp_path: Path) -> None:
         PilcoLearner(sine).set_policy(load_policy(tmp_path / "sat.json"))
     with pytest.raises(ConfigError, match="squash"):
         PilcoLearner(replace(sine, policy_squash="tanh"))
+
+
+def test_rbf_centres_cover_the_initial_spread_of_sin_and_cos() -> None:
+    """Centres come from the initial distribution of the policy inputs, trig features included:
+    with an angle's sin/cos spread ignored the centres coincided there and their Gram matrix was
+    near singular (the pendulum then never swung up)."""
+    cfg = replace(_config(), policy_kind="rbf", n_centres=400, angle_indices=(1,),
+                  init_mean=np.array([0.0, 0.0]), init_cov=np.diag([0.1**2, 0.3**2]),
+                  cost_target=np.array([1.0, 0.0]), cost_weights=np.diag([4.0, 0.0, 0.0, 0.0]))
+    centres = PilcoLearner(cfg).params["centres"]  # policy inputs: [x0, sin x1, cos x1]
+    assert centres.shape == (400, 3)
+    assert np.std(centres[:, 1]) == pytest.approx(np.sqrt((1 - np.exp(-2 * 0.3**2)) / 2), rel=0.15), "std of sin x1"
+    assert np.std(centres[:, 0]) == pytest.approx(0.1, rel=0.15)
