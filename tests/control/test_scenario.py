@@ -59,7 +59,7 @@ def test_path_matches_the_paper() -> None:
     assert sc.path.timed_path().position(0.0) == pytest.approx([60.0, 0.0, 2.0])
     assert sc.path.duration_s == 100.0 and sc.training.duration_s == 20.0
     assert (sc.los.gains.delta_y_m, sc.los.gains.k_y, sc.los.max_speed_m_s) == (150.0, 1.0, 2.5)
-    assert sc.policy.state_names == ("e_mu", "e_upsilon", "e_chi") and sc.policy.sparse_gp_limit == 400
+    assert sc.policy.state_names == ("e_mu", "e_upsilon", "e_chi") and sc.policy.sparse_gp_limit == 200
     assert sc.targets("test") == ()
 
 
