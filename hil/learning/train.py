@@ -69,8 +69,12 @@ MIN_PENALISED_BUDGET_S = 15.0
 
 
 LIMIT_PENALTY = 5.0
-"""Per-step weight of the predicted probability of leaving the envelope's limits in a penalised
-re-optimisation: a step surely outside costs as much as five steps at the cost's maximum."""
+"""Per-step weight of the predicted probability of leaving the envelope's limits, in every policy
+optimisation: a step surely outside costs as much as five steps at the cost's maximum. Without it
+the objective could not tell a pitch-stabilising PD-like policy from the same gains with the pitch
+signs flipped (predicted returns 28.5 and 28.6 under one model); with it, 28.6 and 60.9."""
+PENALISED_FACTOR = 4.0
+"""The re-optimisation after a predicted breach multiplies the limit weight by this."""
 
 
 def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, *, seed: int,
@@ -141,9 +145,10 @@ def train_policy(
 
     The GP fit is warm-started from ``previous_hyper`` (the last iteration's hyperparameters) with no
     random restarts; the first fit uses the configured restarts.
-    When the predicted breach probability passes ``breach_threshold`` the policy is optimised once
-    more with the predicted probability of leaving the limits added to the cost (``LIMIT_PENALTY``
-    per step, ``penalised``); if it is still above, ``refused`` is set and the caller must not fly it.
+    The predicted probability of leaving ``limits`` is part of the optimised cost (``LIMIT_PENALTY``
+    per step). When the predicted breach probability still passes ``breach_threshold`` the policy is
+    optimised once more with ``PENALISED_FACTOR`` times that weight (``penalised``); if it is still
+    above, ``refused`` is set and the caller must not fly it.
 
     Raises:
         DatasetError, NumericalError: from the PILCO library (too little data, numerical failure).
@@ -163,7 +168,8 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
     x, u, x_next = data
     notes: list[str] = []
     mean0, cov0 = initial_distribution(starts)
-    learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter))
+    learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
+                                        limits=limits, limit_weight=LIMIT_PENALTY))
     full = Dataset(spec.state_dim, spec.action_dim)
     full.add_transitions(x, u, x_next)
     learner.dataset = full
@@ -199,9 +205,9 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
     if p_breach > breach_threshold:
         penalised = True
         notes.append(f"predicted breach {p_breach:.3f} > {breach_threshold}: re-optimised with the probability "
-                     f"of leaving the limits in the cost (weight {LIMIT_PENALTY:g} per step)")
+                     f"of leaving the limits weighted {PENALISED_FACTOR * LIMIT_PENALTY:g} per step")
         penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
-                                                      limits=limits, limit_weight=LIMIT_PENALTY,
+                                                      limits=limits, limit_weight=PENALISED_FACTOR * LIMIT_PENALTY,
                                                       time_budget_s=max(MIN_PENALISED_BUDGET_S,
                                                                         POLICY_TIME_BUDGET_S - res.seconds)), full)
         penalised_learner.model = model
