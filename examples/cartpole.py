@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _swingup import RK4Env, main  # noqa: E402
+from _swingup import RK4Env, main
 
-from hil.pilco import GPFitConfig, PilcoConfig  # noqa: E402
+from hil.pilco import GPFitConfig, PilcoConfig
 
 L_POLE, M_POLE, M_CART, FRICTION, G = 0.5, 0.5, 0.5, 0.1, 9.82
 DT, HORIZON, U_MAX, WIDTH = 0.1, 40, 10.0, 0.25

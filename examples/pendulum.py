@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _swingup import RK4Env, main  # noqa: E402
+from _swingup import RK4Env, main
 
-from hil.pilco import GPFitConfig, PilcoConfig  # noqa: E402
+from hil.pilco import GPFitConfig, PilcoConfig
 
 MASS, LENGTH, FRICTION, G = 1.0, 1.0, 0.01, 9.82
 DT, HORIZON, U_MAX, WIDTH = 0.1, 40, 2.5, 0.5

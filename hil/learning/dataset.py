@@ -90,7 +90,7 @@ def smooth_features(states: np.ndarray, spec: LearningSpec) -> np.ndarray:
     before and wrapped after. Each finite run of at least a window's length is smoothed on its own
     (a NaN tick splits runs); shorter runs are left raw. ``smoothing_s <= 0`` turns it off.
     """
-    window = int(round(spec.smoothing_s / spec.dt_s)) | 1  # odd number of ticks
+    window = round(spec.smoothing_s / spec.dt_s) | 1  # odd number of ticks
     out = np.array(states, float, copy=True)
     if window < 5 or len(out) < window:
         return out

@@ -17,8 +17,8 @@ from threadpoolctl import threadpool_limits
 from hil.learning.spec import LearningSpec
 from hil.pilco.dataset import Dataset
 from hil.pilco.gp import GPFitConfig, GPHyperparameters, GPModel, fit_gp, full_posterior
-from hil.pilco.posterior import predict_np
 from hil.pilco.learner import PilcoConfig, PilcoLearner
+from hil.pilco.posterior import predict_np
 
 HELD_OUT_FRACTION = 0.1
 HELD_OUT_MAX_SUPPORT = 800

@@ -26,12 +26,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from hil.pilco._jax import jnp
 from hil.pilco.cost import SaturatingCost
 from hil.pilco.dataset import Dataset
 from hil.pilco.errors import ConfigError
 from hil.pilco.gp import GPFitConfig, GPModel, fit_gp
 from hil.pilco.kernels import se_ard
-from hil.pilco._jax import jnp
 from hil.pilco.linalg import JITTER
 from hil.pilco.moments import augment_moments
 from hil.pilco.optimise import (
@@ -78,8 +78,8 @@ class PilcoConfig:
         state_limits, limit_weight: (index, low, high) boxes on the state; the predicted probability
             of leaving them, times ``limit_weight``, is added to each step's expected cost (0: off).
         linear_gain_limit: for the linear policy, bound each gain so that one std of its input (in
-            the dataset) moves the pre-squash output at most this much, rad (None: unbounded).  pad_step: support points are padded to a multiple of this
-            (one compile per bucket).
+            the dataset) moves the pre-squash output at most this much, rad (None: unbounded).
+        pad_step: support points are padded to a multiple of this (one compile per bucket).
     """
 
     state_dim: int

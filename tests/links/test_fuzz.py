@@ -66,6 +66,18 @@ class _Session:
         self.loop.close()
 
 
+def _assert_dropped_and_still_working(session, vehicle, link) -> None:  # type: ignore[no-untyped-def]
+    """After an attack: nothing reached the actuators, both ends counted drops, and both still work."""
+    session.run(asyncio.sleep(0.1))
+    assert session.firmware.handled == []
+    assert vehicle.dropped > 0 and link.health().dropped > 0
+    session.run(link.send_command(ActuatorCommand(500.0, 0.0, 0.0)))
+    session.run(link.next_telemetry(2.0))
+    session.run(asyncio.sleep(0.1))
+    assert [c.propeller_rpm for c in session.firmware.handled] == [pytest.approx(500.0)]
+    assert link.health().connected
+
+
 def test_mavlink_garbage_datagrams() -> None:
     session = _Session("mavlink")
     link, vehicle = session.h.link, session.h.vehicle
@@ -83,15 +95,7 @@ def test_mavlink_garbage_datagrams() -> None:
             assert session.firmware.handled == []
 
         attack()
-        session.run(asyncio.sleep(0.1))
-        assert session.firmware.handled == []
-        assert vehicle.dropped > 0 and link.health().dropped > 0  # type: ignore[attr-defined]
-        # Both ends still work.
-        session.run(link.send_command(ActuatorCommand(500.0, 0.0, 0.0)))
-        session.run(link.next_telemetry(2.0))
-        session.run(asyncio.sleep(0.1))
-        assert [c.propeller_rpm for c in session.firmware.handled] == [pytest.approx(500.0)]
-        assert link.health().connected
+        _assert_dropped_and_still_working(session, vehicle, link)
     finally:
         sock.close()
         session.close()
@@ -134,14 +138,7 @@ def test_can_garbage_frames() -> None:
             assert session.firmware.handled == []
 
         attack()
-        session.run(asyncio.sleep(0.1))
-        assert session.firmware.handled == []
-        assert vehicle.dropped > 0 and link.health().dropped > 0  # type: ignore[attr-defined]
-        session.run(link.send_command(ActuatorCommand(500.0, 0.0, 0.0)))
-        session.run(link.next_telemetry(2.0))
-        session.run(asyncio.sleep(0.1))
-        assert [c.propeller_rpm for c in session.firmware.handled] == [pytest.approx(500.0)]
-        assert link.health().connected
+        _assert_dropped_and_still_working(session, vehicle, link)
     finally:
         attacker.shutdown()
         session.close()
