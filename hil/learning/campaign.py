@@ -43,6 +43,10 @@ PAPER = {
 """The paper's reported results (NOTES section 3): PID and PILCO task metrics, episodes to a usable policy."""
 
 
+PID_MODEL_HORIZONS = 2
+"""Training horizons of the PID baseline dive's start that enter the dynamics model (``model_data = "all"``)."""
+
+
 class OperatorDeclined(Exception):
     """The operator answered no at a dive prompt; the campaign stops and can be resumed."""
 
@@ -204,6 +208,15 @@ class Campaign:
                                             max_per_log=self.spec.horizon)
             data = tuple(np.concatenate([a, b]) for a, b in zip(data, tests))  # type: ignore[assignment]
             infos += test_infos
+            pid_log = self.state.path("tests", "pid.mcap")
+            if pid_log.exists():
+                # The PID baseline is a real dive of the same vehicle, the only one that leaves the
+                # surface and reaches cruise before any policy does: its first two training horizons
+                # (start, dive, acceleration) teach the model how the fins act at speed. The policy
+                # is still found by PILCO alone; the PID's gains are nowhere in it.
+                pid_data, pid_infos = run_dataset([pid_log], self.spec, head=PID_MODEL_HORIZONS * self.spec.horizon)
+                data = tuple(np.concatenate([a, b]) for a, b in zip(data, pid_data))  # type: ignore[assignment]
+                infos += pid_infos
         previous = self.state.root / "policies" / f"params-{iteration - 1:03d}.npz"
         previous_gp = self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz"
         stop = asyncio.Event()

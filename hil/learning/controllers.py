@@ -14,7 +14,7 @@ import numpy as np
 
 from firmware_iface.messages import ActuatorCommand
 from hil.control.factory import make_guidance
-from hil.learning.spec import LearningSpec
+from hil.learning.spec import LearningSpec, lag_gain
 from hil.navstate import NavState
 from hil.pilco.policy_file import NumpyPolicy, load_policy
 
@@ -28,12 +28,15 @@ class FeatureController:
         self.guidance = make_guidance(spec.scenario, phase)
         self._internals: dict[str, float] = {}
         self._prev_action = spec.actions.neutral()
+        self._lag = spec.actions.neutral()
+        self._lag_gain = lag_gain(spec)
 
     def reset(self) -> None:
         """Restart the guidance (first target, path time zero)."""
         self.guidance.reset()
         self._internals = {}
         self._prev_action = self.spec.actions.neutral()
+        self._lag = self.spec.actions.neutral()
 
     @property
     def done(self) -> bool:
@@ -45,17 +48,21 @@ class FeatureController:
 
         A name is a guidance error (``e_psi``...), a NavState field (``q``, ``r``...), or
         ``prev.<action>``: the normalised action of the previous tick (the neutral command's at the
-        first, which is what a disarmed vehicle had).
+        first, which is what a disarmed vehicle had); ``lag.<action>``: its first-order lag
+        (``hil.learning.spec.memory_columns``).
         """
         ref = self.guidance.update(t, state) if self.spec.scenario.kind == "path" else self.guidance.update(state)
         errors = ref.errors()
         prev = dict(zip(self.spec.actions.names, self._prev_action))
+        lag = dict(zip(self.spec.actions.names, self._lag))
         values = []
         for n in self.spec.state_names:
             if n in errors:
                 values.append(errors[n])
             elif n.startswith("prev."):
                 values.append(prev[n[5:]])
+            elif n.startswith("lag."):
+                values.append(lag[n[4:]])
             else:
                 values.append(getattr(state, n))
         return np.array(values)
@@ -69,6 +76,7 @@ class FeatureController:
         x = self.features(t, state)
         a = np.clip(self.action(x), -1.0, 1.0)
         self._prev_action = a
+        self._lag = self._lag + self._lag_gain * (a - self._lag)
         self._internals = {**{f"x.{n}": float(v) for n, v in zip(self.spec.state_names, x)},
                            **{f"a.{n}": float(v) for n, v in zip(self.spec.actions.names, a)}}
         return self.spec.actions.to_command(a, t)

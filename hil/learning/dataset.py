@@ -15,11 +15,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.signal import savgol_filter
 
-from hil.learning.spec import LearningSpec, wrap
+from hil.learning.spec import LearningSpec, is_memory, memory_columns, wrap
 from hil.logs import LogError, read_episode
 
 
@@ -53,8 +54,8 @@ def episode_data(path: Path, spec: LearningSpec, *, smooth: bool = True) -> Epis
     """
     log = read_episode(path)
     internals = log.controller_internals
-    keys = [f"x.{n}" for n in spec.state_names]
-    if not internals or any(k not in internals for k in keys):
+    columns = _feature_columns(log, spec)
+    if columns is None:
         return EpisodeData(path, np.zeros((0, spec.state_dim)), np.zeros((0, spec.action_dim)), 0, log.recovered,
                            bool(log.results.get("aborted", False)), "no learning features logged (not a learning dive)")
     t_x = np.asarray(internals["t_s"])
@@ -64,14 +65,13 @@ def episode_data(path: Path, spec: LearningSpec, *, smooth: bool = True) -> Epis
     rows = [(i, index[float(t)]) for i, t in enumerate(t_x) if float(t) in index]
     xi = np.array([r[0] for r in rows], dtype=int)
     ui = np.array([r[1] for r in rows], dtype=int)
-    states = np.stack([np.asarray(internals[k], float)[xi] for k in keys], axis=1) if rows else np.zeros((0, spec.state_dim))
+    states = np.stack([columns[n][xi] for n in spec.state_names], axis=1) if rows else np.zeros((0, spec.state_dim))
     actions = spec.actions.from_columns({k: np.asarray(v)[ui] for k, v in applied.items()}) if rows else np.zeros((0, spec.action_dim))
-    for i, name in enumerate(spec.state_names):
-        if name.startswith("prev.") and len(actions):
-            # The vehicle got the envelope's applied command, not the request: that is the memory
-            # the dynamics depend on.
-            j = spec.actions.names.index(name[5:])
-            states[:, i] = np.r_[spec.actions.neutral()[j], actions[:-1, j]]
+    if len(actions):
+        # The vehicle got the envelope's applied command, not the request: that is the memory the
+        # dynamics depend on.
+        for name, col in memory_columns(actions, spec).items():
+            states[:, spec.state_names.index(name)] = col
     if smooth:
         states = smooth_features(states, spec)
     ok = np.isfinite(states).all(axis=1) & np.isfinite(actions).all(axis=1)
@@ -83,10 +83,40 @@ def episode_data(path: Path, spec: LearningSpec, *, smooth: bool = True) -> Epis
     return EpisodeData(path, states, actions, n, log.recovered, aborted, note)
 
 
+def _feature_columns(log: Any, spec: LearningSpec) -> dict[str, np.ndarray] | None:
+    """Each learned feature per controller tick, or None when the log cannot provide them all.
+
+    A learning dive logs ``x.<name>``. Any other dive (the PID baseline) is a real dive of the same
+    vehicle: its guidance errors are in its controller internals under their own names, and state
+    fields (``q``, ``z``...) come from the filtered navigation state at the tick's time stamp.
+    ``prev.``/``lag.`` features are filled in from the applied commands by the caller.
+    """
+    internals = log.controller_internals
+    if not internals or "t_s" not in internals:
+        return None
+    t_x = np.asarray(internals["t_s"], float)
+    filtered = log.telemetry_filtered
+    at = {float(t): i for i, t in enumerate(np.asarray(filtered.get("t_s", []), float))}
+    out: dict[str, np.ndarray] = {}
+    for name in spec.state_names:
+        if f"x.{name}" in internals:
+            out[name] = np.asarray(internals[f"x.{name}"], float)
+        elif is_memory(name):
+            out[name] = np.full(len(t_x), np.nan)
+        elif name in internals:
+            out[name] = np.asarray(internals[name], float)
+        elif name in filtered:
+            col = np.asarray(filtered[name], float)
+            out[name] = np.array([col[at[float(t)]] if float(t) in at else np.nan for t in t_x])
+        else:
+            return None
+    return out
+
+
 def smooth_features(states: np.ndarray, spec: LearningSpec) -> np.ndarray:
     """Zero-phase Savitzky-Golay smoothing (quadratic, ``spec.smoothing_s`` wide) of measured features.
 
-    ``prev.<action>`` entries are exact commands and stay as they are; angle errors are unwrapped
+    ``prev.``/``lag.`` entries are computed from exact commands and stay as they are; angle errors are unwrapped
     before and wrapped after. Each finite run of at least a window's length is smoothed on its own
     (a NaN tick splits runs); shorter runs are left raw. ``smoothing_s <= 0`` turns it off.
     """
@@ -100,7 +130,7 @@ def smooth_features(states: np.ndarray, spec: LearningSpec) -> np.ndarray:
         if stop - start < window:
             continue
         for i, name in enumerate(spec.state_names):
-            if name.startswith("prev."):
+            if is_memory(name):
                 continue
             col = out[start:stop, i]
             angle = i in spec.angle_indices
@@ -121,12 +151,13 @@ def transitions(data: EpisodeData, spec: LearningSpec) -> tuple[np.ndarray, np.n
     return x0, u0, x1
 
 
-def run_dataset(paths: list[Path], spec: LearningSpec, *, max_per_log: int | None = None,
+def run_dataset(paths: list[Path], spec: LearningSpec, *, max_per_log: int | None = None, head: int | None = None,
                 ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], list[EpisodeData]]:
-    """All transitions of a run's learning dives, and what each log contributed.
+    """All transitions of a run's dives, and what each log contributed.
 
     ``max_per_log``: keep at most this many transitions of each log, evenly spread over it (a long
-    test dive would otherwise outnumber every learning dive in the model's data).
+    test dive would otherwise outnumber every learning dive in the model's data). ``head``: keep
+    only each log's first this many transitions.
     Unreadable logs are reported (note) and skipped, never fatal.
     """
     xs, us, ys, infos = [], [], [], []
@@ -139,6 +170,8 @@ def run_dataset(paths: list[Path], spec: LearningSpec, *, max_per_log: int | Non
             continue
         infos.append(data)
         x0, u0, x1 = transitions(data, spec)
+        if head is not None:
+            x0, u0, x1 = x0[:head], u0[:head], x1[:head]
         if max_per_log is not None and len(x0) > max_per_log:
             keep = np.linspace(0, len(x0) - 1, max_per_log).round().astype(int)
             x0, u0, x1 = x0[keep], u0[keep], x1[keep]

@@ -66,6 +66,10 @@ class LearningSpec:
         n_inducing: inducing points of the FITC model above ``sparse_limit``.
         smoothing_s: width of the zero-phase smoothing of logged features before they become
             training transitions, s (``hil.learning.dataset.smooth_features``); 0 turns it off.
+        lag_s: time constant of the ``lag.<action>`` features, s (the propeller's first-order lag).
+        policy_inputs: the state entries the policy sees (None: all). The rest is there for the
+            dynamics model only: z, for the free surface, is needed to predict the first seconds of a
+            dive from the surface, but a policy fed z meets on the test course depths it never flew.
         angle_indices: state entries that are wrapped angles; transitions across the wrap are unwrapped in
             the dataset. They are fed to PILCO as plain numbers (no sin/cos), which is sound while the
             envelope keeps turns under 180 deg.
@@ -83,6 +87,8 @@ class LearningSpec:
     policy_kind: str = "rbf"
     n_inducing: int = 200
     smoothing_s: float = 1.5
+    policy_inputs: tuple[int, ...] | None = None
+    lag_s: float = 1.0
 
     @property
     def state_dim(self) -> int:
@@ -95,21 +101,26 @@ class LearningSpec:
         return len(self.actions.names)
 
 
-DEFAULT_EXTRA_STATE: tuple[str, ...] = ("q", "r", "prev.propeller_rpm")
+DEFAULT_EXTRA_STATE: tuple[str, ...] = ("q", "r", "lag.propeller_rpm")
 """State added to the paper's error state (with zero cost weight).
 
 MULLAYA is open-loop unstable in pitch and yaw, so the error angles alone are not a Markov state at
 5-10 Hz: their next change depends on the pitch and yaw rates the fins have built up (q, r). The
 propeller follows its command with a 1 s lag, so the surge error's next change depends on the
-propeller commands of the last second: the previous propeller action carries that memory. With
-these in the state the dynamics GP can predict it; the cost still weighs only the paper's errors.
+propeller's actual speed: ``lag.propeller_rpm``, the first-order lag of the applied commands, is
+that speed (it matches what the plant reports to the rpm); the previous command
+(``prev.propeller_rpm``, the earlier choice) is that speed only once a command has been held for
+seconds. With these in the state the dynamics GP can predict its own next step; the cost still
+weighs only the paper's errors.
 """
 
 
-def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tuple[str, ...] = DEFAULT_EXTRA_STATE) -> LearningSpec:
+def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tuple[str, ...] | None = None) -> LearningSpec:
     """Derive the learning problem from a scenario, with action ranges inside the envelope's clamps.
 
-    The state is the scenario's policy state followed by ``extra_state`` (NavState fields, cost weight 0).
+    The state is the scenario's policy state followed by ``extra_state`` (NavState fields, cost weight 0):
+    the argument, else the scenario's [policy] extra_state, else ``DEFAULT_EXTRA_STATE``. An
+    ``extra_state`` argument also sets aside the scenario's policy_inputs: the policy sees all.
 
     Raises:
         LearningSpecError: unknown action names or inconsistent lengths.
@@ -131,12 +142,21 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
     if len(pol.cost_weights) != len(pol.state_names) or len(pol.cost_target) != len(pol.state_names):
         raise LearningSpecError(f"{scenario.source}: cost weights and target must match the policy state")
     horizon = int(round(scenario.training.duration_s * scenario.control_rate_hz))
+    policy_names = pol.policy_inputs if extra_state is None else None
+    if extra_state is None:
+        extra_state = pol.extra_state if pol.extra_state is not None else DEFAULT_EXTRA_STATE
     extras = tuple(n for n in extra_state if n not in pol.state_names)
-    unknown_state = [n for n in extras if n not in NavState.FIELDS and not (n.startswith("prev.") and n[5:] in pol.actions)]
+    unknown_state = [n for n in extras if n not in NavState.FIELDS and not (is_memory(n) and n.split(".", 1)[1] in pol.actions)]
     if unknown_state:
         raise LearningSpecError(f"extra state {unknown_state} is not a navigation state field")
     names = tuple(pol.state_names) + extras
     angles = tuple(i for i, n in enumerate(names) if n in ("e_psi", "e_chi"))
+    policy_inputs = None
+    if policy_names is not None:
+        missing = [n for n in policy_names if n not in names]
+        if missing:
+            raise LearningSpecError(f"{scenario.source}: policy_inputs {missing} are not in the learned state {list(names)}")
+        policy_inputs = tuple(names.index(n) for n in policy_names)
     return LearningSpec(
         scenario=scenario,
         state_names=names,
@@ -150,7 +170,46 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         policy_kind=pol.policy_kind,
         n_inducing=pol.inducing_points,
         smoothing_s=pol.smoothing_s,
+        policy_inputs=policy_inputs,
+        lag_s=pol.action_lag_s,
     )
+
+
+def is_memory(name: str) -> bool:
+    """True for a feature computed from the applied actions (``prev.<a>``, ``lag.<a>``), not measured."""
+    return name.startswith(("prev.", "lag."))
+
+
+def lag_gain(spec: LearningSpec) -> float:
+    """Per-step gain of the ``lag.<action>`` features: l' = l + g (a - l), g = 1 - exp(-dt / lag_s)."""
+    return 1.0 - math.exp(-spec.dt_s / spec.lag_s)
+
+
+def memory_columns(actions: np.ndarray, spec: LearningSpec) -> dict[str, np.ndarray]:
+    """The ``prev.``/``lag.`` features at each tick from the normalised actions applied (N, F).
+
+    At tick k, ``prev.a`` is the action applied at k-1 and ``lag.a`` its first-order lag over the
+    actions before k (what a propeller with a ``lag_s`` time constant turns at). Both start at the
+    neutral command's action, what a disarmed vehicle had.
+    """
+    neutral = spec.actions.neutral()
+    g = lag_gain(spec)
+    out: dict[str, np.ndarray] = {}
+    for name in spec.state_names:
+        if not is_memory(name):
+            continue
+        j = spec.actions.names.index(name.split(".", 1)[1])
+        a = np.asarray(actions, float)[:, j]
+        if name.startswith("prev."):
+            out[name] = np.r_[neutral[j], a[:-1]]
+        else:
+            lag = np.empty(len(a))
+            level = neutral[j]
+            for k in range(len(a)):
+                lag[k] = level
+                level += g * (a[k] - level)
+            out[name] = lag
+    return out
 
 
 def saturating_cost(states: np.ndarray, spec: LearningSpec) -> np.ndarray:

@@ -88,7 +88,7 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         cost_target=np.asarray(spec.cost_target, float),
         cost_weights=np.diag(np.asarray(spec.cost_weights, float)),
         state_limits=tuple((lim.index, lim.low, lim.high) for lim in (limits or [])), limit_weight=limit_weight,
-        dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres, policy_maxiter=policy_maxiter, seed=seed,
+        policy_inputs=spec.policy_inputs, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres, policy_maxiter=policy_maxiter, seed=seed,
         policy_time_budget=time_budget_s,
         gp=GPFitConfig(restarts=1, sparse_threshold=spec.sparse_limit, n_inducing=min(spec.n_inducing, spec.sparse_limit), seed=seed),
     )  # fmt: skip

@@ -196,9 +196,14 @@ def _read_controller(sec: _Section, kind: str) -> ControllerSpec:
     return ControllerSpec(MappingProxyType(loops), MappingProxyType(feedforward), actuators)
 
 
+EXTRA_STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
+"""Navigation-state fields a [policy] extra_state may name (besides ``prev.<action>`` and ``lag.<action>``)."""
+
+
 def _read_policy(sec: _Section, kind: str) -> PolicySpec:
     state = sec.names("state", STATE_NAMES[kind])
     actions = sec.names("actions", ACTION_NAMES)
+    memory = tuple(f"{kind}.{a}" for kind in ("prev", "lag") for a in actions)
     spec = PolicySpec(
         state_names=state, actions=actions,
         action_min=sec.vector("action_min", len(actions)), action_max=sec.vector("action_max", len(actions)),
@@ -207,6 +212,9 @@ def _read_policy(sec: _Section, kind: str) -> PolicySpec:
         policy_kind=sec.text("policy_kind", "rbf", choices=("rbf", "linear")),
         inducing_points=sec.integer("inducing_points", default=200),
         smoothing_s=sec.num("smoothing_s", 1.5, lo=0.0),
+        extra_state=sec.names("extra_state", EXTRA_STATE_NAMES + memory) if sec.has("extra_state") else None,
+        policy_inputs=sec.names("policy_inputs", state + EXTRA_STATE_NAMES + memory) if sec.has("policy_inputs") else None,
+        action_lag_s=sec.num("action_lag_s", 1.0, positive=True),
     )  # fmt: skip
     sec.close()
     fin_max = math.degrees(MAX_FIN_ANGLE_RAD)

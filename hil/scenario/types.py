@@ -103,7 +103,10 @@ class EnvelopeSpec:
 class PolicySpec:
     """What PILCO learns: state error names, actions and their limits, saturating-cost target and
     diagonal weights (1/unit^2 of each state), the sparse-GP size limit (points) and its number of
-    inducing points, the smoothing of logged features for training (s), and the policy's form: ``rbf`` (PILCO's RBF network) or ``linear`` (a saturated linear state feedback)."""
+    inducing points, the smoothing of logged features for training (s), the state added to the errors
+    for the dynamics model (zero cost weight; None: ``hil.learning.spec.DEFAULT_EXTRA_STATE``), the
+    part of that state the policy sees (None: all of it), the time constant of ``lag.<action>``
+    features (s), and the policy's form: ``rbf`` (PILCO's RBF network) or ``linear`` (a saturated linear state feedback)."""
 
     state_names: tuple[str, ...]
     actions: tuple[str, ...]
@@ -115,6 +118,9 @@ class PolicySpec:
     policy_kind: str = "rbf"
     inducing_points: int = 200
     smoothing_s: float = 1.5
+    extra_state: tuple[str, ...] | None = None
+    policy_inputs: tuple[str, ...] | None = None
+    action_lag_s: float = 1.0
 
 
 @dataclass(frozen=True)

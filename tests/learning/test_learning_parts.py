@@ -13,22 +13,27 @@ from click.testing import CliRunner
 from hil.cli import main
 from hil.commands.compose import make_link
 from hil.episode.session import run_dive
-from hil.learning.controllers import ExploreController
 import dataclasses
+from importlib import resources
+
+from hil.control.factory import make_controller
+from hil.learning.controllers import ExploreController
 
 from hil.learning.dataset import episode_data, run_dataset, smooth_features, transitions
 from hil.learning.runstate import RunDirError, RunState
-from hil.learning.spec import learning_spec, saturating_cost
+from hil.learning.spec import LearningSpecError, learning_spec, saturating_cost
 from hil.learning.train import BreachLimit, breach_probability, initial_distribution
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import load_envelope, tightened_by
-from hil.scenario import load_scenario
+from hil.logs import read_episode
+from hil.scenario import ScenarioError, load_scenario
 
 
 @pytest.fixture(scope="module")
 def spec():  # type: ignore[no-untyped-def]
+    """The waypoint problem with a fixed added state, so that these tests do not follow the shipped file."""
     sc = load_scenario("waypoint")
-    return learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
+    return learning_spec(sc, tightened_by(load_envelope(), sc.envelope), extra_state=("q", "r", "prev.propeller_rpm"))
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +58,16 @@ def test_action_map_round_trip(spec) -> None:  # type: ignore[no-untyped-def]
     assert spec.actions.to_command(np.array([5.0, -5.0, 0.0])).propeller_rpm == 3000.0, "clipped to the range"
 
 
+def test_shipped_specs_add_rates_propeller_speed_and_surface_with_zero_cost() -> None:
+    sc = load_scenario("waypoint")
+    shipped = learning_spec(sc, load_envelope())
+    assert shipped.state_names == ("e_psi", "e_theta", "e_u", "q", "r", "lag.propeller_rpm", "z")
+    assert shipped.cost_weights[3:] == (0.0,) * 4
+    assert shipped.policy_inputs == (0, 1, 2, 3, 4, 5), "z is for the dynamics model only"
+    depth = learning_spec(load_scenario("depth"), load_envelope())
+    assert depth.state_names[4:] == ("q", "r", "lag.propeller_rpm") and depth.policy_inputs is None
+
+
 def test_spec_adds_rates_with_zero_cost(spec) -> None:  # type: ignore[no-untyped-def]
     assert spec.state_names == ("e_psi", "e_theta", "e_u", "q", "r", "prev.propeller_rpm")
     assert spec.cost_weights[3:] == (0.0, 0.0, 0.0)
@@ -73,6 +88,64 @@ def test_dataset_from_a_real_dive_matches_the_log(explore_log: Path, spec) -> No
     assert np.allclose(x1[:-1, 1:], x0[1:, 1:]), "x' of one transition is x of the next (non-angle entries)"
     cost = saturating_cost(data.states, spec)
     assert np.all((0 <= cost) & (cost <= 1))
+
+
+@pytest.fixture(scope="module")
+def pid_log(tmp_path_factory, spec) -> Path:  # type: ignore[no-untyped-def]
+    path = tmp_path_factory.mktemp("dives") / "pid.mcap"
+    sc = spec.scenario
+    link = make_link("sil:", scenario=sc, seed=4)
+    asyncio.run(run_dive(link, make_controller(sc, "pid"), tightened_by(load_envelope(), sc.envelope),
+                         rate_hz=sc.control_rate_hz, duration_s=8.0, log_path=path, metadata={},
+                         nav_noise=NavNoise.uniform(sc.noise_variance)))
+    return path
+
+
+def test_a_pid_dive_gives_the_same_features_from_its_guidance_and_filter(pid_log: Path, spec) -> None:  # type: ignore[no-untyped-def]
+    log = read_episode(pid_log)
+    data = episode_data(pid_log, spec, smooth=False)
+    assert data.states.shape == (40, 6) and data.transitions == 39, data.note
+    pid = log.controller_internals
+    assert np.allclose(data.states[:, 1], np.asarray(pid["e_theta"])[:40]), "guidance errors from the PID's internals"
+    assert np.allclose(data.states[:, 3], np.asarray(log.telemetry_filtered["q"])[:40]), "q from the filtered state"
+    assert np.allclose(data.states[1:, 5], data.actions[:-1, 0]) and data.actions[:, 0].max() > 0.5
+    (x, _, _), _ = run_dataset([pid_log], spec, head=10)
+    full = transitions(episode_data(pid_log, spec), spec)[0]
+    assert np.allclose(x, full[:10]), "head keeps the first transitions"
+
+
+def test_the_lag_feature_is_the_propeller_speed_the_vehicle_reports(explore_log: Path, spec) -> None:  # type: ignore[no-untyped-def]
+    lagged = learning_spec(spec.scenario, load_envelope(), extra_state=("q", "lag.propeller_rpm"))
+    data = episode_data(explore_log, lagged, smooth=False)
+    raw = read_episode(explore_log).telemetry_raw
+    reported = dict(zip(np.round(np.asarray(raw["t_s"], float), 6), np.asarray(raw["propeller_rpm"], float)))
+    t = np.round(np.asarray(read_episode(explore_log).controller_internals["t_s"], float), 6)[: len(data.states)]
+    rpm = lagged.actions.low[0] + 0.5 * (data.states[:, 4] + 1.0) * (lagged.actions.high[0] - lagged.actions.low[0])
+    both = [(r, reported[k]) for r, k in zip(rpm, t) if k in reported and np.isfinite(reported[k])]
+    assert len(both) > 40 and np.ptp([b[1] for b in both]) > 500, "the propeller speed varied"
+    err = np.array([a - b for a, b in both])
+    assert np.sqrt(np.mean(err**2)) < 30.0, "first-order lag of the applied commands = the plant's speed"
+    prev = learning_spec(spec.scenario, load_envelope(), extra_state=("q", "prev.propeller_rpm"))
+    prev_rpm = episode_data(explore_log, prev, smooth=False).states[:, 4]
+    assert not np.allclose(prev_rpm, data.states[:, 4]), "lag and prev differ"
+
+
+def test_scenario_extra_state_and_a_bad_name(tmp_path: Path) -> None:
+    text = (resources.files("hil") / "scenarios" / "waypoint.toml").read_text()
+    good = tmp_path / "z.toml"
+    shipped = 'extra_state = ["q", "r", "lag.propeller_rpm", "z"]'
+    assert shipped in text
+    good.write_text(text.replace(shipped, 'extra_state = ["q", "z"]').replace("policy_inputs =", "# policy_inputs ="))
+    sc = load_scenario(str(good))
+    assert learning_spec(sc, load_envelope()).state_names == ("e_psi", "e_theta", "e_u", "q", "z")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace(shipped, 'extra_state = ["depth"]'))
+    with pytest.raises(ScenarioError, match="extra_state"):
+        load_scenario(str(bad))
+    blind = tmp_path / "blind.toml"
+    blind.write_text(text.replace(shipped, 'extra_state = ["q"]'))
+    with pytest.raises(LearningSpecError, match="policy_inputs"):
+        learning_spec(load_scenario(str(blind)), load_envelope())
 
 
 def test_smoothing_removes_noise_but_keeps_the_motion_and_the_commands(spec) -> None:  # type: ignore[no-untyped-def]
