@@ -292,8 +292,9 @@ class Campaign:
     def summary(self) -> dict[str, Any]:
         """``summary.json``: scenario, seed, episodes, first_success_episode, pid, paper, best."""
         policy_rows = [e for e in self.state.episodes if e["controller"] == "policy" and e.get(self.metric) is not None]
-        # Every task metric (arrival time, RMSE) is better when lower.
-        best = min(policy_rows, key=lambda e: e[self.metric]) if policy_rows else None
+        # Every task metric (arrival time, RMSE) is better when lower; a test the envelope cut short
+        # has a metric over its first seconds only, so any completed test ranks before it.
+        best = min(policy_rows, key=lambda e: (bool(e.get("test_aborted")), e[self.metric])) if policy_rows else None
         successes = [e for e in policy_rows if e.get("success")]
         best_success = min(successes, key=lambda e: e[self.metric]) if successes else None
         return {

@@ -222,3 +222,18 @@ def test_dive_with_a_broken_policy_file_is_a_clear_error(tmp_path: Path) -> None
     assert result.exit_code != 0 and "Traceback" not in result.output
     assert "policy" in result.output.lower()
     assert not (tmp_path / "logs").exists()
+
+
+def test_summary_ranks_a_completed_test_before_a_short_aborted_one(tmp_path: Path) -> None:
+    from hil.learning.campaign import Campaign, CampaignHooks
+
+    sc = load_scenario("path")
+    spec = learning_spec(sc, load_envelope())
+    state = RunState.open(tmp_path / "run", {"scenario": "path", "seed": 0})
+    state.episodes = [
+        {"index": 2, "controller": "policy", "rmse_m": 2.2, "test_aborted": True},  # cut short at 10 s
+        {"index": 3, "controller": "policy", "rmse_m": 6.6, "test_aborted": False},
+        {"index": 4, "controller": "policy", "rmse_m": 7.0, "test_aborted": False},
+    ]
+    camp = Campaign(state, spec, flyer=None, hooks=CampaignHooks(), envelope_pitch_rad=0.7, envelope_depth_m=20.0)  # type: ignore[arg-type]
+    assert camp.summary()["pilco_best"]["index"] == 3
