@@ -15,7 +15,7 @@ from sim.sensors import SensorConfig
 
 
 def sample_start(scenario: Scenario, seed: int) -> tuple[list[float], list[float]]:
-    """The scenario's start state with its start-position variance drawn from ``seed`` (eta, nu).
+    """The scenario's start state with its start-position variance and heading spread drawn from ``seed`` (eta, nu).
 
     Depth is kept at or below the surface.
     """
@@ -25,6 +25,8 @@ def sample_start(scenario: Scenario, seed: int) -> tuple[list[float], list[float
     for i in range(3):
         eta[i] += sigma * float(rng.standard_normal())
     eta[2] = max(eta[2], 0.0)
+    if scenario.start.heading_sd_rad > 0.0:  # drawn after the position, so positions repeat with or without it
+        eta[5] += scenario.start.heading_sd_rad * float(rng.standard_normal())
     return eta, list(scenario.start.nu)
 
 

@@ -73,6 +73,10 @@ LIMIT_PENALTY = 5.0
 optimisation: a step surely outside costs as much as five steps at the cost's maximum. Without it
 the objective could not tell a pitch-stabilising PD-like policy from the same gains with the pitch
 signs flipped (predicted returns 28.5 and 28.6 under one model); with it, 28.6 and 60.9."""
+POLICY_RESTARTS = 0
+"""Random policy draws scored against the warm start before each optimisation (``PilcoConfig.policy_restarts``).
+Off: with 8, waypoint seed 1 left its propeller-off local optimum (learning-dive costs 28-47 instead
+of 40-48) but passed no test, and seed 0 no longer passed one in 7 dives (docs/learning.md)."""
 PENALISED_FACTOR = 4.0
 """The re-optimisation after a predicted breach multiplies the limit weight by this."""
 
@@ -89,7 +93,7 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         cost_weights=np.diag(np.asarray(spec.cost_weights, float)),
         state_limits=tuple((lim.index, lim.low, lim.high) for lim in (limits or [])), limit_weight=limit_weight,
         policy_inputs=spec.policy_inputs, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres, policy_maxiter=policy_maxiter, seed=seed,
-        policy_time_budget=time_budget_s,
+        policy_time_budget=time_budget_s, policy_restarts=POLICY_RESTARTS,
         gp=GPFitConfig(restarts=1, sparse_threshold=spec.sparse_limit, n_inducing=min(spec.n_inducing, spec.sparse_limit), seed=seed),
     )  # fmt: skip
 

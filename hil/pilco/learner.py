@@ -79,6 +79,9 @@ class PilcoConfig:
             of leaving them, times ``limit_weight``, is added to each step's expected cost (0: off).
         linear_gain_limit: for the linear policy, bound each gain so that one std of its input (in
             the dataset) moves the pre-squash output at most this much, rad (None: unbounded).
+        policy_restarts: before each improvement, this many random parameter draws are scored by
+            their expected return beside the current parameters, and the optimiser starts from the
+            best (a cheap escape from the local optimum a warm start sits in; 0: off).
         pad_step: support points are padded to a multiple of this (one compile per bucket).
     """
 
@@ -105,6 +108,7 @@ class PilcoConfig:
     state_limits: tuple[tuple[int, float, float], ...] = ()
     limit_weight: float = 0.0
     linear_gain_limit: float | None = 1.5
+    policy_restarts: int = 0
     pad_step: int = 64
     seed: int = 0
 
@@ -176,10 +180,8 @@ class PilcoLearner:
             jnp.asarray(config.init_mean, dtype=jnp.float64), jnp.asarray(config.init_cov, dtype=jnp.float64),
             self.spec.angle_indices))
         pin = list(self.spec.policy_inputs)  # type: ignore[arg-type]
-        kw = {} if config.policy_lengthscales is None else {"lengthscales": config.policy_lengthscales}
-        self.params: Params = self.policy.init_params(
-            self.rng, mz[pin], cz[np.ix_(pin, pin)] + 1e-12 * np.eye(len(pin)), **kw
-        )
+        self._init_inputs = (mz[pin], cz[np.ix_(pin, pin)] + 1e-12 * np.eye(len(pin)))
+        self.params: Params = self._draw_params()
         self.model: GPModel | None = None
         self.history: list[TrialRecord] = []
 
@@ -271,8 +273,43 @@ class PilcoLearner:
             return post
         return pad_posterior(post, bucket_size(np.shape(post.support)[0], self.config.pad_step))
 
+    def _draw_params(self, restart: bool = False) -> Params:
+        """Fresh policy parameters (the policy's own initialisation, from ``self.rng``)."""
+        kw = {} if self.config.policy_lengthscales is None else {"lengthscales": self.config.policy_lengthscales}
+        params = self.policy.init_params(self.rng, *self._init_inputs, **kw)
+        if restart and isinstance(self.policy, LinearPolicy):
+            # A linear policy starts at zero bias, i.e. mid-range actions: a restart needs other operating points too.
+            params["bias"] = self.rng.uniform(-np.pi / 2, np.pi / 2, size=params["bias"].shape)
+        return params
+
+    def screen_restarts(self) -> tuple[int, float]:
+        """Score ``policy_restarts`` random draws and the current parameters; keep the best.
+
+        Returns:
+            (index of the winner, 0 = the current parameters; its expected return).
+        """
+        best, best_value = 0, self.expected_return()[0]
+        current = self.params
+        for k in range(1, self.config.policy_restarts + 1):
+            candidate = self._draw_params(restart=True)
+            self.params = candidate
+            value = self.expected_return()[0]
+            if np.isfinite(value) and value < best_value:
+                best, best_value, current = k, value, candidate
+        self.params = current
+        return best, best_value
+
     def improve_policy(self, maxiter: int | None = None) -> PolicyOptResult:
-        """Optimise the policy on the current model (L-BFGS-B); keeps the best parameters."""
+        """Optimise the policy on the current model (L-BFGS-B), after screening restarts; keeps the best parameters.
+
+        The screening's time counts against ``policy_time_budget``.
+        """
+        t0 = time.perf_counter()
+        if self.config.policy_restarts > 0:
+            self.screen_restarts()
+        budget = self.config.policy_time_budget
+        if budget is not None:
+            budget = max(budget - (time.perf_counter() - t0), 0.25 * budget)
         res = optimise_policy(
             self.policy,
             self.params,
@@ -280,7 +317,7 @@ class PilcoLearner:
             self.spec,
             self.arrays,
             maxiter=maxiter or self.config.policy_maxiter,
-            time_budget=self.config.policy_time_budget,
+            time_budget=budget,
             bounds=self._bounds(),
         )
         self.params = res.params

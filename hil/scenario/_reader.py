@@ -145,7 +145,8 @@ def _read_start(sec: _Section) -> StartSpec:
     att = tuple(math.radians(a) for a in sec.vector("attitude_deg", 3))
     vel = sec.vector("velocity_m_s", 3, default=[0.0, 0.0, 0.0])
     rates = tuple(math.radians(a) for a in sec.vector("rates_deg_s", 3, default=[0.0, 0.0, 0.0]))
-    spec = StartSpec(pos + att, vel + rates, sec.num("position_variance_m2", lo=0.0))
+    spec = StartSpec(pos + att, vel + rates, sec.num("position_variance_m2", lo=0.0),
+                     math.radians(sec.num("heading_sd_deg", 0.0, lo=0.0)))
     sec.close()
     return spec
 

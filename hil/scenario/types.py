@@ -35,11 +35,13 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class StartSpec:
-    """Initial state: eta = [x, y, z, phi, theta, psi] (m, rad), nu (m/s, rad/s), position variance (m^2)."""
+    """Initial state: eta = [x, y, z, phi, theta, psi] (m, rad), nu (m/s, rad/s), position variance
+    (m^2) and the standard deviation of the start heading psi (rad)."""
 
     eta: tuple[float, ...]
     nu: tuple[float, ...]
     position_variance_m2: float
+    heading_sd_rad: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -237,3 +237,19 @@ def test_summary_ranks_a_completed_test_before_a_short_aborted_one(tmp_path: Pat
     ]
     camp = Campaign(state, spec, flyer=None, hooks=CampaignHooks(), envelope_pitch_rad=0.7, envelope_depth_m=20.0)  # type: ignore[arg-type]
     assert camp.summary()["pilco_best"]["index"] == 3
+
+
+def test_start_heading_spread_is_drawn_per_seed_and_leaves_positions_alone() -> None:
+    import math
+
+    from hil.commands.compose import sample_start
+
+    shipped = load_scenario("waypoint")
+    assert shipped.start.heading_sd_rad == 0.0
+    sc = dataclasses.replace(shipped, start=dataclasses.replace(shipped.start, heading_sd_rad=math.radians(15.0)))
+    headings = np.array([sample_start(sc, s)[0][5] for s in range(200)])
+    assert abs(headings.mean() - math.pi / 4) < 0.06 and 0.2 < headings.std() < 0.33
+    assert sample_start(sc, 7) == sample_start(sc, 7), "a seed repeats"
+    level = dataclasses.replace(sc, start=dataclasses.replace(sc.start, heading_sd_rad=0.0))
+    assert sample_start(level, 7)[0][:3] == sample_start(sc, 7)[0][:3]
+    assert sample_start(level, 7)[0][5] == pytest.approx(math.pi / 4)

@@ -146,3 +146,28 @@ def test_rbf_centres_cover_the_initial_spread_of_sin_and_cos() -> None:
     assert centres.shape == (400, 3)
     assert np.std(centres[:, 1]) == pytest.approx(np.sqrt((1 - np.exp(-2 * 0.3**2)) / 2), rel=0.15), "std of sin x1"
     assert np.std(centres[:, 0]) == pytest.approx(0.1, rel=0.15)
+
+
+def test_restart_screening_leaves_a_bad_warm_start() -> None:
+    env, rng = PointMass(4), np.random.default_rng(5)
+    ds = Dataset(2, 1)
+    x = env.reset()
+    xs, us, xn = [], [], []
+    for _ in range(40):
+        u = rng.uniform(-1, 1, 1)
+        xs.append(x), us.append(u)
+        x = env.step(u)
+        xn.append(x)
+    ds.add_transitions(np.array(xs), np.array(us), np.array(xn))
+    learner = PilcoLearner(_config(policy_restarts=8, seed=2), dataset=ds)
+    learner.fit_model()
+    # A warm start pushing the wrong way at full force: the target is at +1.
+    learner.params = {"weights": np.zeros((1, 2)), "bias": np.array([-np.pi / 2])}
+    stuck, _ = learner.expected_return()
+    winner, value = learner.screen_restarts()
+    assert winner > 0 and value < stuck, "a random draw beat the bad warm start"
+    np.testing.assert_allclose(learner.expected_return()[0], value)
+    learner.params = {"weights": np.zeros((1, 2)), "bias": np.array([np.pi / 2])}  # the best constant push
+    best, _ = learner.expected_return()
+    winner, value = learner.screen_restarts()
+    assert value <= best + 1e-12, "the current parameters are kept unless a draw is better"
