@@ -62,17 +62,23 @@ def test_run_pilco_improves_the_real_cost(tmp_path: Path) -> None:
     np.testing.assert_allclose(pol(x), learner.numpy_policy()(x))
 
 
-def test_learning_from_recorded_transitions_only() -> None:
-    env, rng = PointMass(2), np.random.default_rng(3)
+def _random_dataset(env: PointMass, seed: int, n: int) -> Dataset:
+    """n transitions under uniform random forces, as from a logged dive."""
+    rng = np.random.default_rng(seed)
     ds = Dataset(2, 1)
     x = env.reset()
     xs, us, xn = [], [], []
-    for _ in range(30):
+    for _ in range(n):
         u = rng.uniform(-1, 1, 1)
         xs.append(x), us.append(u)
         x = env.step(u)
         xn.append(x)
-    ds.add_transitions(np.array(xs), np.array(us), np.array(xn))  # e.g. a logged dive
+    ds.add_transitions(np.array(xs), np.array(us), np.array(xn))
+    return ds
+
+
+def test_learning_from_recorded_transitions_only() -> None:
+    ds = _random_dataset(PointMass(2), 3, 30)
     learner = PilcoLearner(_config(), dataset=ds)
     learner.fit_model()
     before, _ = learner.expected_return()
@@ -149,17 +155,7 @@ def test_rbf_centres_cover_the_initial_spread_of_sin_and_cos() -> None:
 
 
 def test_restart_screening_leaves_a_bad_warm_start() -> None:
-    env, rng = PointMass(4), np.random.default_rng(5)
-    ds = Dataset(2, 1)
-    x = env.reset()
-    xs, us, xn = [], [], []
-    for _ in range(40):
-        u = rng.uniform(-1, 1, 1)
-        xs.append(x), us.append(u)
-        x = env.step(u)
-        xn.append(x)
-    ds.add_transitions(np.array(xs), np.array(us), np.array(xn))
-    learner = PilcoLearner(_config(policy_restarts=8, seed=2), dataset=ds)
+    learner = PilcoLearner(_config(policy_restarts=8, seed=2), dataset=_random_dataset(PointMass(4), 5, 40))
     learner.fit_model()
     # A warm start pushing the wrong way at full force: the target is at +1.
     learner.params = {"weights": np.zeros((1, 2)), "bias": np.array([-np.pi / 2])}
