@@ -204,19 +204,18 @@ class Campaign:
             # The learned policies' test dives are real transitions too, and the only ones from the
             # cruise regime (the 12-20 s training window starts slow): the dynamics model learns from
             # them, a training horizon's worth of each, so that they do not drown the learning dives.
-            tests, test_infos = run_dataset(sorted(self.state.root.glob("tests/*-policy.mcap")), self.spec,
-                                            max_per_log=self.spec.horizon)
-            data = tuple(np.concatenate([a, b]) for a, b in zip(data, tests))  # type: ignore[assignment]
-            infos += test_infos
+            parts = [run_dataset(sorted(self.state.root.glob("tests/*-policy.mcap")), self.spec,
+                                 max_per_log=self.spec.horizon)]
             pid_log = self.state.path("tests", "pid.mcap")
             if pid_log.exists():
                 # The PID baseline is a real dive of the same vehicle, the only one that leaves the
                 # surface and reaches cruise before any policy does: its first two training horizons
                 # (start, dive, acceleration) teach the model how the fins act at speed. The policy
                 # is still found by PILCO alone; the PID's gains are nowhere in it.
-                pid_data, pid_infos = run_dataset([pid_log], self.spec, head=PID_MODEL_HORIZONS * self.spec.horizon)
-                data = tuple(np.concatenate([a, b]) for a, b in zip(data, pid_data))  # type: ignore[assignment]
-                infos += pid_infos
+                parts.append(run_dataset([pid_log], self.spec, head=PID_MODEL_HORIZONS * self.spec.horizon))
+            for more, more_infos in parts:
+                data = tuple(np.concatenate([a, b]) for a, b in zip(data, more))  # type: ignore[assignment]
+                infos += more_infos
         previous = self.state.root / "policies" / f"params-{iteration - 1:03d}.npz"
         previous_gp = self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz"
         stop = asyncio.Event()

@@ -50,6 +50,12 @@ def test_campaign_runs_and_resumes(tmp_path: Path) -> None:
     log = read_episode(run / policy_row["log"])
     assert log.metadata["policy_hash"] == policy_row["policy_hash"]
     assert load_policy(run / "policies" / "policy-001.json").to_dict()["sha256"] == policy_row["policy_hash"]
+    # The model learned from the random dive and from the start of the PID baseline's dive.
+    report = json.loads((run / "reports" / "train-001.json").read_text())
+    used = {line.split(":")[0]: line for line in report["episodes_used"]}
+    assert set(used) == {"000-random.mcap", "pid.mcap"}, used
+    assert used["pid.mcap"].startswith("pid.mcap: ") and "transitions" in used["pid.mcap"]
+    assert report["n_transitions"] == 19 + 2 * 20, "a 4 s dive at 5 Hz, and two of its horizons of the PID dive"
 
     # Resume with a larger budget: the first two episodes stay as they were, one more is flown.
     _campaign(scenario, run, 3)
