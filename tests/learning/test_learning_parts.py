@@ -253,3 +253,22 @@ def test_start_heading_spread_is_drawn_per_seed_and_leaves_positions_alone() -> 
     level = dataclasses.replace(sc, start=dataclasses.replace(sc.start, heading_sd_rad=0.0))
     assert sample_start(level, 7)[0][:3] == sample_start(sc, 7)[0][:3]
     assert sample_start(level, 7)[0][5] == pytest.approx(math.pi / 4)
+
+
+def test_the_controller_computes_the_lag_the_dataset_recomputes(tmp_path: Path) -> None:
+    """The online recurrence (controller) and the offline one (memory_columns) agree on the same actions."""
+    from hil.learning.spec import memory_columns
+
+    sc = load_scenario("waypoint")
+    lagged = learning_spec(sc, load_envelope())
+    assert "lag.propeller_rpm" in lagged.state_names
+    path = tmp_path / "lag.mcap"
+    asyncio.run(run_dive(make_link("sil:", scenario=sc, seed=5), ExploreController(lagged, seed=5),
+                         tightened_by(load_envelope(), sc.envelope), rate_hz=sc.control_rate_hz, duration_s=6.0,
+                         log_path=path, metadata={}, nav_noise=NavNoise.uniform(sc.noise_variance)))
+    internals = read_episode(path).controller_internals
+    requested = np.stack([np.asarray(internals[f"a.{n}"], float) for n in lagged.actions.names], axis=1)
+    online = np.asarray(internals["x.lag.propeller_rpm"], float)
+    offline = memory_columns(requested, lagged)["lag.propeller_rpm"]
+    assert len(online) == 30 and np.ptp(online) > 0.2
+    np.testing.assert_allclose(online, offline, atol=1e-12)
