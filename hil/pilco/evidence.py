@@ -7,6 +7,8 @@ within ``lengthscale_curb`` times the input std and the signal-to-noise ratio be
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from typing import Any
 
@@ -107,8 +109,17 @@ def negative_log_evidence_np(
     """
     n, d = x.shape
     noise = Positive(curb.noise_floor)
-    ls, sf2, sn2 = np.exp(raw[:-2]), float(np.exp(raw[-2])), float(noise.floor + np.exp(raw[-1]))
-    kf = se_ard(x, x, ls, sf2, xp=np)
+    with np.errstate(over="ignore"):
+        ls, sf2, sn2 = np.exp(raw[:-2]), float(np.exp(raw[-2])), float(noise.floor + np.exp(raw[-1]))
+    # An L-BFGS-B line search can step so far that a lengthscale underflows or overflows: such a
+    # point is reported as infeasible, like a Gram matrix that is not positive definite.
+    if not (np.all(np.isfinite(ls)) and np.all(ls > 0.0) and math.isfinite(sf2) and sf2 > 0.0 and math.isfinite(sn2)):
+        return float("inf"), np.zeros_like(raw)
+    try:
+        with np.errstate(over="raise", divide="raise", invalid="raise"):
+            kf = se_ard(x, x, ls, sf2, xp=np)
+    except FloatingPointError:
+        return float("inf"), np.zeros_like(raw)
     try:
         chol = cholesky_np(kf + sn2 * np.eye(n), what="GP Gram matrix")
     except NotPositiveDefiniteError:

@@ -162,6 +162,22 @@ def test_host_evidence_gradient_equals_jax(curb: Curb) -> None:
     np.testing.assert_allclose(g, np.asarray(gj), rtol=1e-6)
 
 
+@pytest.mark.parametrize("log_l", [-800.0, -700.0, 800.0])  # underflow to 0, a divide overflow, exp overflow
+def test_host_evidence_calls_an_extreme_line_search_point_infeasible(log_l: float) -> None:
+    rng = np.random.default_rng(11)
+    x, y = rng.standard_normal((20, 2)), rng.standard_normal(20)
+    raw = np.log(np.array([1.0, 1.0, 1.0, 0.1]))
+    raw[0] = log_l
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        v, g = negative_log_evidence_np(raw, x, y, x.std(0), Curb())
+    assert v == float("inf") and np.all(g == 0.0)
+    ok, _ = negative_log_evidence_np(np.log(np.array([1.0, 1.0, 1.0, 0.1])), x, y, x.std(0), Curb())
+    assert np.isfinite(ok)
+
+
 def test_fit_rejects_bad_shapes() -> None:
     with pytest.raises(ConfigError):
         fit_gp(np.zeros((5, 2)), np.zeros((4, 1)))
