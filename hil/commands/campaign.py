@@ -23,6 +23,7 @@ from hil.episode.states import EpisodeResult
 from hil.learning.campaign import Campaign, CampaignHooks, OperatorDeclined
 from hil.learning.plots import write_campaign_plots
 from hil.learning.runstate import RunState, dumps
+from hil.learning.train import POLICY_TIME_BUDGET_S
 from hil.learning.spec import learning_spec
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
@@ -135,12 +136,15 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
 @click.option("--breach-threshold", type=float, default=0.2, show_default=True,
               help="Predicted breach probability above which a policy is penalised, then refused.")
 @click.option("--policy-iterations", "policy_maxiter", type=int, default=40, show_default=True, help="L-BFGS-B iterations per training.")
+@click.option("--policy-seconds", type=click.FloatRange(min=0.0), default=POLICY_TIME_BUDGET_S, show_default=True,
+              help="Wall-clock cap on each training's policy optimisation; 0: iterations only, so that a SIL "
+                   "campaign repeats exactly from its seed.")
 @click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
 @click.option("--yes", is_flag=True, help="Do not ask before each dive (SIL, CI).")
 @one_line_errors
 def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: int, max_episodes: int, n_random: int,
-                     stop_on_success: bool, breach_threshold: float, policy_maxiter: int, envelope_file: Path | None,
-                     yes: bool) -> None:
+                     stop_on_success: bool, breach_threshold: float, policy_maxiter: int, policy_seconds: float,
+                     envelope_file: Path | None, yes: bool) -> None:
     """Learn SCENARIO's controller with PILCO: explore, then train and dive, side by side with PID."""
     scenario, envelope = _setup(scenario_name, envelope_file)
     spec = learning_spec(scenario, envelope)
@@ -149,7 +153,7 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
     settings = {"scenario": scenario.name, "scenario_file": str(source.resolve()) if source.is_file() else scenario_name,
                 "seed": seed, "link": url, "max_episodes": max_episodes, "n_random": n_random,
                 "stop_on_success": stop_on_success, "breach_threshold": breach_threshold, "policy_maxiter": policy_maxiter,
-                "yes": yes}
+                "policy_seconds": policy_seconds, "yes": yes}
     state = RunState.open(run_dir, settings)
     flyer = SilFlyer(url, scenario, envelope) if split_url(url)[0] == "sil" else FieldFlyer(url, scenario, envelope)
     console = Console()

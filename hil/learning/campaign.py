@@ -23,6 +23,7 @@ from hil.learning.dataset import episode_data, run_dataset
 from hil.learning.runstate import RunState, dumps
 from hil.learning.spec import LearningSpec, saturating_cost
 from hil.learning.train import (
+    POLICY_TIME_BUDGET_S,
     BreachLimit,
     TrainReport,
     load_hyper,
@@ -226,6 +227,7 @@ class Campaign:
                 previous_params=load_params(previous) if previous.exists() else None,
                 previous_hyper=load_hyper(previous_gp) if previous_gp.exists() else None, limits=self.limits,
                 breach_threshold=self.settings["breach_threshold"], policy_maxiter=self.settings["policy_maxiter"],
+                policy_seconds=self.settings.get("policy_seconds", POLICY_TIME_BUDGET_S),
             )  # fmt: skip
         finally:
             stop.set()

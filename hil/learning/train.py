@@ -84,7 +84,7 @@ PENALISED_FACTOR = 4.0
 def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, *, seed: int,
                  policy_maxiter: int = 40, n_centres: int = 10,
                  limits: list[BreachLimit] | None = None, limit_weight: float = 0.0,
-                 time_budget_s: float = POLICY_TIME_BUDGET_S) -> PilcoConfig:
+                 time_budget_s: float | None = POLICY_TIME_BUDGET_S) -> PilcoConfig:
     """The PILCO settings for a scenario (sparse above the scenario's limit; limits penalised if weighted)."""
     return PilcoConfig(
         state_dim=spec.state_dim, action_dim=spec.action_dim, horizon=spec.horizon,
@@ -144,6 +144,7 @@ def train_policy(
     limits: list[BreachLimit] | None = None,
     breach_threshold: float = 0.05,
     policy_maxiter: int = 40,
+    policy_seconds: float = POLICY_TIME_BUDGET_S,
 ) -> tuple[PilcoLearner, TrainReport]:
     """Fit the GP on all transitions, optimise the policy (warm start), predict cost and breach risk.
 
@@ -161,19 +162,20 @@ def train_policy(
     with threadpool_limits(limits=1, user_api="blas"):
         return _train_policy(spec, data, starts, seed=seed, previous_params=previous_params,
                              previous_hyper=previous_hyper, limits=limits, breach_threshold=breach_threshold,
-                             policy_maxiter=policy_maxiter)
+                             policy_maxiter=policy_maxiter, policy_seconds=policy_seconds)
 
 
 def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.ndarray], starts: np.ndarray, *,
                   seed: int, previous_params: dict[str, np.ndarray] | None, previous_hyper: GPHyperparameters | None,
                   limits: list[BreachLimit] | None, breach_threshold: float,
-                  policy_maxiter: int) -> tuple[PilcoLearner, TrainReport]:
+                  policy_maxiter: int, policy_seconds: float) -> tuple[PilcoLearner, TrainReport]:
     t_start = time.perf_counter()
     x, u, x_next = data
     notes: list[str] = []
     mean0, cov0 = initial_distribution(starts)
+    budget = policy_seconds if policy_seconds > 0 else None
     learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
-                                        limits=limits, limit_weight=LIMIT_PENALTY))
+                                        limits=limits, limit_weight=LIMIT_PENALTY, time_budget_s=budget))
     full = Dataset(spec.state_dim, spec.action_dim)
     full.add_transitions(x, u, x_next)
     learner.dataset = full
@@ -212,8 +214,8 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
                      f"of leaving the limits weighted {PENALISED_FACTOR * LIMIT_PENALTY:g} per step")
         penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
                                                       limits=limits, limit_weight=PENALISED_FACTOR * LIMIT_PENALTY,
-                                                      time_budget_s=max(MIN_PENALISED_BUDGET_S,
-                                                                        POLICY_TIME_BUDGET_S - res.seconds)), full)
+                                                      time_budget_s=None if budget is None else
+                                                      max(MIN_PENALISED_BUDGET_S, budget - res.seconds)), full)
         penalised_learner.model = model
         penalised_learner.params = learner.params
         penalised_learner.improve_policy()

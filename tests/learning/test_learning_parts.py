@@ -272,3 +272,17 @@ def test_the_controller_computes_the_lag_the_dataset_recomputes(tmp_path: Path) 
     offline = memory_columns(requested, lagged)["lag.propeller_rpm"]
     assert len(online) == 30 and np.ptp(online) > 0.2
     np.testing.assert_allclose(online, offline, atol=1e-12)
+
+
+def test_a_training_without_a_wall_clock_cap_repeats_exactly(explore_log: Path, spec) -> None:  # type: ignore[no-untyped-def]
+    from hil.learning.train import train_policy
+
+    data, infos = run_dataset([explore_log], spec)
+    starts = np.array([i.states[0] for i in infos])
+    runs = [train_policy(spec, data, starts, seed=3, policy_maxiter=4, policy_seconds=0.0) for _ in range(2)]
+    (a, ra), (b, rb) = runs
+    assert set(a.params) == set(b.params)
+    for key in a.params:
+        np.testing.assert_array_equal(np.asarray(a.params[key]), np.asarray(b.params[key]))
+    assert ra.predicted_cost == rb.predicted_cost and ra.optimiser_message == rb.optimiser_message
+    assert "StopIteration" not in ra.optimiser_message, "no wall-clock stop (the budget stops by StopIteration)"
