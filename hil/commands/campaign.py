@@ -23,8 +23,8 @@ from hil.episode.states import EpisodeResult
 from hil.learning.campaign import Campaign, CampaignHooks, OperatorDeclined
 from hil.learning.plots import write_campaign_plots
 from hil.learning.runstate import RunState, dumps
-from hil.learning.train import POLICY_TIME_BUDGET_S
 from hil.learning.spec import learning_spec
+from hil.learning.train import POLICY_TIME_BUDGET_S
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
 from hil.scenario import Scenario, load_scenario

@@ -15,13 +15,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from scipy.signal import savgol_filter
 
 from hil.learning.spec import LearningSpec, is_memory, memory_columns, wrap
-from hil.logs import LogError, read_episode
+from hil.logs import EpisodeLog, LogError, read_episode
 
 
 @dataclass(frozen=True)
@@ -83,7 +82,7 @@ def episode_data(path: Path, spec: LearningSpec, *, smooth: bool = True) -> Epis
     return EpisodeData(path, states, actions, n, log.recovered, aborted, note)
 
 
-def _feature_columns(log: Any, spec: LearningSpec) -> dict[str, np.ndarray] | None:
+def _feature_columns(log: EpisodeLog, spec: LearningSpec) -> dict[str, np.ndarray] | None:
     """Each learned feature per controller tick, or None when the log cannot provide them all.
 
     A learning dive logs ``x.<name>``. Any other dive (the PID baseline) is a real dive of the same
@@ -99,10 +98,10 @@ def _feature_columns(log: Any, spec: LearningSpec) -> dict[str, np.ndarray] | No
     at = {float(t): i for i, t in enumerate(np.asarray(filtered.get("t_s", []), float))}
     out: dict[str, np.ndarray] = {}
     for name in spec.state_names:
-        if f"x.{name}" in internals:
-            out[name] = np.asarray(internals[f"x.{name}"], float)
-        elif is_memory(name):
+        if is_memory(name):
             out[name] = np.full(len(t_x), np.nan)
+        elif f"x.{name}" in internals:
+            out[name] = np.asarray(internals[f"x.{name}"], float)
         elif name in internals:
             out[name] = np.asarray(internals[name], float)
         elif name in filtered:

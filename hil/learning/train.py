@@ -76,7 +76,8 @@ signs flipped (predicted returns 28.5 and 28.6 under one model); with it, 28.6 a
 POLICY_RESTARTS = 0
 """Random policy draws scored against the warm start before each optimisation (``PilcoConfig.policy_restarts``).
 Off: with 8, waypoint seed 1 left its propeller-off local optimum (learning-dive costs 28-47 instead
-of 40-48) but passed no test, and seed 0 no longer passed one in 7 dives (docs/learning.md)."""
+of 40-48) but passed no test; with a start-heading spread as well, seed 0 passed none in 10 dives
+(docs/learning.md)."""
 PENALISED_FACTOR = 4.0
 """The re-optimisation after a predicted breach multiplies the limit weight by this."""
 

@@ -8,7 +8,6 @@ within ``lengthscale_curb`` times the input std and the signal-to-noise ratio be
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass
 from typing import Any
 
