@@ -3,7 +3,8 @@
 Each campaign is ``hil campaign SCENARIO --seed N --yes`` on the embedded SIL plant, in its own run
 directory under ``--out`` (re-running resumes instead of starting over). Run:
 
-    python benchmarks/bench_campaigns.py [--seeds 3] [--episodes 10] [--scenarios waypoint depth path] [--out runs/bench]
+    python benchmarks/bench_campaigns.py [--seeds 3] [--first-seed 0] [--episodes 10] [--jobs 2]
+        [--scenarios waypoint depth path] [--out runs/bench] [-- HIL_CAMPAIGN_OPTIONS...]
 
 This is long: each training iteration takes up to a minute, so 3 scenarios x 3 seeds x 10 episodes
 is of the order of an hour or more on 2 cores.
@@ -16,6 +17,7 @@ import json
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -39,22 +41,37 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--scenarios", nargs="+", default=["waypoint", "depth", "path"])
     parser.add_argument("--out", type=Path, default=Path("runs/bench"))
+    parser.add_argument("--jobs", type=int, default=1, help="Campaigns run at once (one per core at most).")
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--report-only", action="store_true",
+                        help="Run nothing: print the table from the run directories' summary.json files.")
+    parser.add_argument("campaign_args", nargs="*", help="Passed on to hil campaign (after --), e.g. -- --policy-seconds 0")
     args = parser.parse_args()
+    runs = [(name, seed) for name in args.scenarios for seed in range(args.first_seed, args.first_seed + args.seeds)]
+
+    def one(name: str, seed: int) -> tuple[str, int, dict | None, str]:
+        run = args.out / f"{name}-s{seed}"
+        if args.report_only:
+            if not (run / "summary.json").exists():
+                return name, seed, None, f"no {run / 'summary.json'}"
+            return name, seed, json.loads((run / "summary.json").read_text()), "read"
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "hil.cli", "campaign", name, "--seed", str(seed), "--episodes",
+                               str(args.episodes), "--run-dir", str(run), "--yes", *args.campaign_args],
+                              capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if proc.returncode != 0:
+            return name, seed, None, f"FAILED ({proc.stderr.strip().splitlines()[-1:]})"
+        summary = json.loads((run / "summary.json").read_text())
+        summary["_wall_s"] = wall
+        return name, seed, summary, f"done in {wall:.0f} s"
+
     summaries: dict[str, list[dict]] = {}
-    for name in args.scenarios:
-        for seed in range(args.seeds):
-            run = args.out / f"{name}-s{seed}"
-            t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "hil.cli", "campaign", name, "--seed", str(seed), "--episodes",
-                                   str(args.episodes), "--run-dir", str(run), "--yes"], capture_output=True, text=True)
-            wall = time.perf_counter() - t0
-            if proc.returncode != 0:
-                print(f"{name} seed {seed}: FAILED ({proc.stderr.strip().splitlines()[-1:]})")
-                continue
-            summary = json.loads((run / "summary.json").read_text())
-            summary["_wall_s"] = wall
-            summaries.setdefault(name, []).append(summary)
-            print(f"{name} seed {seed}: done in {wall:.0f} s")
+    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        for name, seed, summary, status in pool.map(lambda r: one(*r), runs):
+            print(f"{name} seed {seed}: {status}", flush=True)
+            if summary is not None:
+                summaries.setdefault(name, []).append(summary)
     print()
     print(f"learning campaigns, {args.seeds} seeds, {args.episodes} learning dives each; median [min, max]")
     print(f"{'scenario':>9} {'metric':>15} {'PID':>28} {'PILCO best tested':>28} {'first success':>22} {'train s/iter':>22}  paper PID / PILCO")
@@ -67,7 +84,9 @@ def main() -> None:
         print(f"{name:>9} {metric:>15} {spread(pid):>28} {spread(best):>28} {spread(first):>22} {spread(train):>22}  "
               f"{paper_pid} / {paper_pilco}")
         successes = sum(r.get("first_success_episode") is not None for r in rows)
-        print(f"{'':>9} {'':>15} successful campaigns: {successes}/{len(rows)}; "
+        tests = [e for r in rows for e in r["episodes"] if e["controller"] == "policy"]
+        print(f"{'':>9} {'':>15} successful campaigns: {successes}/{len(rows)}; policy tests completed: "
+              f"{sum(not e.get('test_aborted') for e in tests)}/{len(tests)}; "
               f"aborted learning dives: {sum(e['aborted'] for r in rows for e in r['episodes'])}")
 
 

@@ -24,7 +24,7 @@ from hil.learning.campaign import Campaign, CampaignHooks, OperatorDeclined
 from hil.learning.plots import write_campaign_plots
 from hil.learning.runstate import RunState, dumps
 from hil.learning.spec import learning_spec
-from hil.learning.train import POLICY_TIME_BUDGET_S
+from hil.learning.train import LIMIT_PENALTY, POLICY_TIME_BUDGET_S
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
 from hil.scenario import Scenario, load_scenario
@@ -136,26 +136,44 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
 @click.option("--breach-threshold", type=float, default=0.2, show_default=True,
               help="Predicted breach probability above which a policy is penalised, then refused.")
 @click.option("--policy-iterations", "policy_maxiter", type=int, default=40, show_default=True, help="L-BFGS-B iterations per training.")
-@click.option("--policy-seconds", type=click.FloatRange(min=0.0), default=POLICY_TIME_BUDGET_S, show_default=True,
+@click.option("--policy-seconds", type=click.FloatRange(min=0.0), default=None,
               help="Wall-clock cap on each training's policy optimisation; 0: iterations only, so that a SIL "
-                   "campaign repeats exactly from its seed.")
+                   f"campaign repeats exactly from its seed. Default: 0 on sil:, {POLICY_TIME_BUDGET_S:g} s on a "
+                   "vehicle link (the wait between dives).")
+@click.option("--limit-penalty", type=click.FloatRange(min=0.0), default=LIMIT_PENALTY, show_default=True,
+              help="Per-step weight of the predicted probability of leaving the envelope, in every policy optimisation.")
+@click.option("--learn-pitch-limit-deg", type=click.FloatRange(min=1.0, max=90.0), default=None,
+              help="Pitch limit of the policy penalty and the breach check, deg (default: the envelope's).")
+@click.option("--warm-start", type=click.Choice(["last", "best"]), default="last", show_default=True,
+              help="Start each policy optimisation from the last policy (PILCO's usual), or from the one that flew best so far.")
+@click.option("--on-refusal", type=click.Choice(["random", "perturb"]), default="random", show_default=True,
+              help="In place of a refused policy, fly random actuation, or the best policy so far with random perturbations.")
 @click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
 @click.option("--yes", is_flag=True, help="Do not ask before each dive (SIL, CI).")
 @one_line_errors
 def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: int, max_episodes: int, n_random: int,
-                     stop_on_success: bool, breach_threshold: float, policy_maxiter: int, policy_seconds: float,
+                     stop_on_success: bool, breach_threshold: float, policy_maxiter: int, policy_seconds: float | None,
+                     limit_penalty: float, learn_pitch_limit_deg: float | None, warm_start: str, on_refusal: str,
                      envelope_file: Path | None, yes: bool) -> None:
     """Learn SCENARIO's controller with PILCO: explore, then train and dive, side by side with PID."""
     scenario, envelope = _setup(scenario_name, envelope_file)
     spec = learning_spec(scenario, envelope)
     run_dir = run_dir or Path("runs") / f"{scenario.name}-s{seed}"
+    embedded = split_url(url)[0] == "sil"
+    if policy_seconds is None:
+        # On the embedded plant nobody waits between dives, and a cap stops the optimiser wherever
+        # the machine's load lets it get to: 40 more iterations of one waypoint training took its
+        # objective from 68.8 to 26.3 (59 s) after the 40 s cap had stopped it (docs/learning.md).
+        policy_seconds = 0.0 if embedded else POLICY_TIME_BUDGET_S
     source = Path(scenario_name)
     settings = {"scenario": scenario.name, "scenario_file": str(source.resolve()) if source.is_file() else scenario_name,
                 "seed": seed, "link": url, "max_episodes": max_episodes, "n_random": n_random,
                 "stop_on_success": stop_on_success, "breach_threshold": breach_threshold, "policy_maxiter": policy_maxiter,
-                "policy_seconds": policy_seconds, "yes": yes}
+                "policy_seconds": policy_seconds, "limit_penalty": limit_penalty,
+                "learn_pitch_limit_deg": learn_pitch_limit_deg,
+                "warm_start": warm_start, "on_refusal": on_refusal, "yes": yes}
     state = RunState.open(run_dir, settings)
-    flyer = SilFlyer(url, scenario, envelope) if split_url(url)[0] == "sil" else FieldFlyer(url, scenario, envelope)
+    flyer = SilFlyer(url, scenario, envelope) if embedded else FieldFlyer(url, scenario, envelope)
     console = Console()
     metric = None
     progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),

@@ -18,11 +18,12 @@ import numpy as np
 from hil.control.base import Controller
 from hil.control.factory import make_controller
 from hil.episode.states import EpisodeResult
-from hil.learning.controllers import ExploreController, PolicyController
+from hil.learning.controllers import ExploreController, PerturbedPolicyController, PolicyController
 from hil.learning.dataset import episode_data, run_dataset
-from hil.learning.runstate import RunState, dumps
+from hil.learning.runstate import RunState, best_flown, dumps, warm_start_iteration
 from hil.learning.spec import LearningSpec, saturating_cost
 from hil.learning.train import (
+    LIMIT_PENALTY,
     POLICY_TIME_BUDGET_S,
     BreachLimit,
     TrainReport,
@@ -116,7 +117,11 @@ class Campaign:
                  envelope_pitch_rad: float, envelope_depth_m: float) -> None:
         self.state, self.spec, self.flyer, self.hooks = state, spec, flyer, hooks
         self.settings = state.settings
-        self.limits = breach_limits(spec, envelope_pitch_rad, envelope_depth_m)
+        learn_pitch = state.settings.get("learn_pitch_limit_deg")
+        # A tighter pitch limit for learning than the envelope's: a 12 s horizon rewards a dive that
+        # is still steepening when the horizon ends and breaches the envelope a second later.
+        pitch = min(envelope_pitch_rad, math.radians(learn_pitch)) if learn_pitch else envelope_pitch_rad
+        self.limits = breach_limits(spec, pitch, envelope_depth_m)
         self.metric = metric_name(spec)
 
     # ----- the loop -------------------------------------------------------------------------------
@@ -158,6 +163,25 @@ class Campaign:
         result = await self._fly(ctrl, "train", path, seed=self.settings["seed"] * 1000 + index, label="random")
         self._record(index, "random", path, result, None, None, None)
 
+    async def _explore_instead(self) -> None:
+        """The dive in place of a refused policy: around the best policy that flew, else random."""
+        best = best_flown(self.state.episodes, self.state.trainings) if self.settings.get("on_refusal") == "perturb" else None
+        if best is None or best.get("aborted"):
+            await self._explore()
+            return
+        index = len(self.state.episodes)
+        training = next(t for t in self.state.trainings if t["policy_hash"] == best["policy_hash"])
+        self._confirm(f"Dive {index}: policy {best['policy_hash'][:12]} (the best so far) with random perturbations "
+                      f"for {self.spec.scenario.training.duration_s:g} s.")
+        self.hooks.on_stage(f"episode {index}: policy {training['iteration']} perturbed")
+        seed = self.settings["seed"] * 1000 + index
+        ctrl = PerturbedPolicyController(self.spec, load_policy(self.state.root / training["policy"]),
+                                         best["policy_hash"], seed=seed)
+        path = self.state.path("episodes", f"{index:03d}-perturbed.mcap")
+        result = await self._fly(ctrl, "train", path, seed=seed, label="perturbed", policy_hash=best["policy_hash"])
+        flown = {"policy_hash": best["policy_hash"], "predicted_cost": None, "breach_probability": None, "total_seconds": None}
+        self._record(index, "perturbed", path, result, flown, None, None)
+
     async def _iterate(self) -> None:
         index = len(self.state.episodes)
         trainings = self.state.trainings
@@ -169,7 +193,7 @@ class Campaign:
         if training["refused"]:
             self.hooks.on_stage(f"policy {training['iteration']} refused (predicted breach "
                                 f"{training['breach_probability']:.3f}): exploring instead")
-            await self._explore()
+            await self._explore_instead()
             training["consumed"] = True
             self.state.save()
             return
@@ -217,7 +241,9 @@ class Campaign:
             for more, more_infos in parts:
                 data = tuple(np.concatenate([a, b]) for a, b in zip(data, more))  # type: ignore[assignment]
                 infos += more_infos
-        previous = self.state.root / "policies" / f"params-{iteration - 1:03d}.npz"
+        start_from = warm_start_iteration(self.state.episodes, self.state.trainings,
+                                          self.settings.get("warm_start", "last"), iteration)
+        previous = self.state.root / "policies" / f"params-{start_from:03d}.npz"
         previous_gp = self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz"
         stop = asyncio.Event()
         watcher = asyncio.create_task(self.flyer.watch_health(stop, self.state.path("link-health.jsonl")))
@@ -228,6 +254,7 @@ class Campaign:
                 previous_hyper=load_hyper(previous_gp) if previous_gp.exists() else None, limits=self.limits,
                 breach_threshold=self.settings["breach_threshold"], policy_maxiter=self.settings["policy_maxiter"],
                 policy_seconds=self.settings.get("policy_seconds", POLICY_TIME_BUDGET_S),
+                limit_penalty=self.settings.get("limit_penalty", LIMIT_PENALTY),
             )  # fmt: skip
         finally:
             stop.set()
@@ -240,7 +267,8 @@ class Campaign:
         if learner.model is not None:
             save_hyper(self.state.path("policies", f"gp-{iteration:03d}.npz"), learner.model.hyper)
         doc = {"iteration": iteration, "policy": str(policy_path.relative_to(self.state.root)), "policy_hash": policy_hash,
-               "episodes_used": [f"{i.path.name}: {i.note}" for i in infos], **report.as_dict()}
+               "episodes_used": [f"{i.path.name}: {i.note}" for i in infos],
+               "warm_start_from": start_from if previous.exists() else None, **report.as_dict()}
         self.state.path("reports", f"train-{iteration:03d}.json").write_text(dumps(doc))
         self.state.trainings.append(doc)
         self.state.save()

@@ -116,6 +116,26 @@ class PolicyController(FeatureController):
         return np.asarray(self.policy(x), float)
 
 
+class GaussMarkov:
+    """A smooth random sequence per action: a_k = c a_{k-1} + sqrt(1 - c^2) sigma N(0, 1), from zero."""
+
+    def __init__(self, dim: int, seed: int, correlation: float, sigma: float) -> None:
+        if not 0.0 <= correlation < 1.0:
+            raise ValueError(f"correlation must be in [0, 1), not {correlation}")
+        self._rng = np.random.default_rng(seed)
+        self._c, self._sigma = correlation, sigma
+        self._a = np.zeros(dim)
+
+    def reset(self) -> None:
+        """Back to zero; the random stream carries on."""
+        self._a = np.zeros_like(self._a)
+
+    def __next__(self) -> np.ndarray:
+        noise = self._rng.standard_normal(self._a.shape)
+        self._a = self._c * self._a + np.sqrt(1 - self._c**2) * self._sigma * noise
+        return self._a
+
+
 class ExploreController(FeatureController):
     """Random actuation for the first episodes: a smooth (first-order Gauss-Markov) random action.
 
@@ -129,20 +149,37 @@ class ExploreController(FeatureController):
     def __init__(self, spec: LearningSpec, seed: int, *, correlation: float = 0.8, sigma: float = 0.6,
                  bias: dict[str, float] | None = None) -> None:
         super().__init__(spec, "train")
-        self._rng = np.random.default_rng(seed)
-        self._c = correlation
-        self._sigma = sigma
+        self._noise = GaussMarkov(spec.action_dim, seed, correlation, sigma)
         self._bias = np.array([(bias or {"propeller_rpm": 0.3}).get(n, 0.0) for n in spec.actions.names])
-        self._a = np.zeros(spec.action_dim)
 
     def reset(self) -> None:
         """Restart guidance; the random stream carries on."""
         super().reset()
-        self._a = np.zeros(self.spec.action_dim)
+        self._noise.reset()
 
     def action(self, x: np.ndarray) -> np.ndarray:
         """The next random action."""
-        noise = self._rng.standard_normal(self.spec.action_dim)
-        self._a = self._c * self._a + np.sqrt(1 - self._c**2) * self._sigma * noise
-        return self._bias + self._a
+        return self._bias + next(self._noise)
 
+
+class PerturbedPolicyController(PolicyController):
+    """A flown policy plus smooth random actuation: exploration around a policy known to fly.
+
+    When a new policy is refused for its predicted breach risk, a random dive from the surface
+    teaches the model little (it stays on the surface); this explores near the best policy so far,
+    where the next policy will fly.
+    """
+
+    def __init__(self, spec: LearningSpec, policy: NumpyPolicy, policy_hash: str, seed: int, *,
+                 correlation: float = 0.8, sigma: float = 0.25) -> None:
+        super().__init__(spec, policy, policy_hash, "train")
+        self._noise = GaussMarkov(spec.action_dim, seed, correlation, sigma)
+
+    def reset(self) -> None:
+        """Restart guidance; the random stream carries on."""
+        super().reset()
+        self._noise.reset()
+
+    def action(self, x: np.ndarray) -> np.ndarray:
+        """The policy's action plus the next perturbation (clipped to [-1, 1] by the caller)."""
+        return super().action(x) + next(self._noise)

@@ -78,6 +78,34 @@ class RunState:
         os.replace(tmp, self.root / STATE_FILE)
 
 
+def best_flown(episodes: list[dict[str, Any]], trainings: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The learning dive of the policy that flew best so far, or None before any policy flew.
+
+    A policy that passed its test course ranks first, then by the real cost of its learning dive
+    (a dive the envelope cut short ranks after any complete one).
+    """
+    flown_hashes = {t["policy_hash"] for t in trainings if not t.get("refused")}
+    flown = [e for e in episodes if e["controller"] == "policy" and e.get("cost") is not None
+             and e.get("policy_hash") in flown_hashes]
+    return min(flown, key=lambda e: (not e.get("success"), bool(e.get("aborted")), e["cost"])) if flown else None
+
+
+def warm_start_iteration(episodes: list[dict[str, Any]], trainings: list[dict[str, Any]], mode: str,
+                         iteration: int) -> int:
+    """The training whose policy parameters start training ``iteration``'s optimisation.
+
+    ``"last"``: the previous training, PILCO's usual warm start. ``"best"``: the training of
+    ``best_flown``'s policy; the previous training when no policy has flown yet. The GP
+    hyperparameters always come from the previous fit.
+    """
+    if mode not in ("best", "last"):
+        raise ValueError(f"warm_start must be 'best' or 'last', not {mode!r}")
+    best = best_flown(episodes, trainings) if mode == "best" else None
+    if best is None:
+        return iteration - 1
+    return next(int(t["iteration"]) for t in trainings if t["policy_hash"] == best["policy_hash"])
+
+
 def dumps(doc: Any) -> str:
     """JSON text of a run's records (numpy arrays and scalars as lists and numbers, paths as text)."""
     return json.dumps(doc, indent=1, default=_jsonable)

@@ -52,6 +52,12 @@ class TrainReport:
     optimise_seconds: float
     total_seconds: float
     optimiser_message: str
+    policy_evals: int = 0
+    """Objective evaluations of the (first) policy optimisation; with its message, whether the
+    wall-clock cap or the iteration bound stopped it."""
+    objective_start: float = math.nan
+    objective_end: float = math.nan
+    """The optimised objective (expected cost plus limit penalty) before and after that optimisation."""
     penalised: bool = False
     refused: bool = False
     notes: list[str] = field(default_factory=list)
@@ -78,8 +84,8 @@ POLICY_RESTARTS = 0
 Off: with 8, waypoint seed 1 left its propeller-off local optimum (learning-dive costs 28-47 instead
 of 40-48) but passed no test; with a start-heading spread as well, seed 0 passed none in 10 dives
 (docs/learning.md)."""
-PENALISED_FACTOR = 4.0
-"""The re-optimisation after a predicted breach multiplies the limit weight by this."""
+PENALISED_WEIGHT = 20.0
+"""Per-step weight of the predicted breach probability in the re-optimisation after a predicted breach."""
 
 
 def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, *, seed: int,
@@ -146,14 +152,15 @@ def train_policy(
     breach_threshold: float = 0.05,
     policy_maxiter: int = 40,
     policy_seconds: float = POLICY_TIME_BUDGET_S,
+    limit_penalty: float = LIMIT_PENALTY,
 ) -> tuple[PilcoLearner, TrainReport]:
     """Fit the GP on all transitions, optimise the policy (warm start), predict cost and breach risk.
 
     The GP fit is warm-started from ``previous_hyper`` (the last iteration's hyperparameters) with no
     random restarts; the first fit uses the configured restarts.
-    The predicted probability of leaving ``limits`` is part of the optimised cost (``LIMIT_PENALTY``
+    The predicted probability of leaving ``limits`` is part of the optimised cost (``limit_penalty``
     per step). When the predicted breach probability still passes ``breach_threshold`` the policy is
-    optimised once more with ``PENALISED_FACTOR`` times that weight (``penalised``); if it is still
+    optimised once more with the weight ``PENALISED_WEIGHT`` (``penalised``); if it is still
     above, ``refused`` is set and the caller must not fly it.
 
     Raises:
@@ -163,20 +170,21 @@ def train_policy(
     with threadpool_limits(limits=1, user_api="blas"):
         return _train_policy(spec, data, starts, seed=seed, previous_params=previous_params,
                              previous_hyper=previous_hyper, limits=limits, breach_threshold=breach_threshold,
-                             policy_maxiter=policy_maxiter, policy_seconds=policy_seconds)
+                             policy_maxiter=policy_maxiter, policy_seconds=policy_seconds,
+                             limit_penalty=limit_penalty)
 
 
 def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.ndarray], starts: np.ndarray, *,
                   seed: int, previous_params: dict[str, np.ndarray] | None, previous_hyper: GPHyperparameters | None,
                   limits: list[BreachLimit] | None, breach_threshold: float,
-                  policy_maxiter: int, policy_seconds: float) -> tuple[PilcoLearner, TrainReport]:
+                  policy_maxiter: int, policy_seconds: float, limit_penalty: float) -> tuple[PilcoLearner, TrainReport]:
     t_start = time.perf_counter()
     x, u, x_next = data
     notes: list[str] = []
     mean0, cov0 = initial_distribution(starts)
     budget = policy_seconds if policy_seconds > 0 else None
     learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
-                                        limits=limits, limit_weight=LIMIT_PENALTY, time_budget_s=budget))
+                                        limits=limits, limit_weight=limit_penalty, time_budget_s=budget))
     full = Dataset(spec.state_dim, spec.action_dim)
     full.add_transitions(x, u, x_next)
     learner.dataset = full
@@ -212,9 +220,9 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
     if p_breach > breach_threshold:
         penalised = True
         notes.append(f"predicted breach {p_breach:.3f} > {breach_threshold}: re-optimised with the probability "
-                     f"of leaving the limits weighted {PENALISED_FACTOR * LIMIT_PENALTY:g} per step")
+                     f"of leaving the limits weighted {PENALISED_WEIGHT:g} per step")
         penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
-                                                      limits=limits, limit_weight=PENALISED_FACTOR * LIMIT_PENALTY,
+                                                      limits=limits, limit_weight=PENALISED_WEIGHT,
                                                       time_budget_s=None if budget is None else
                                                       max(MIN_PENALISED_BUDGET_S, budget - res.seconds)), full)
         penalised_learner.model = model
@@ -234,7 +242,8 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         n_transitions=len(x), n_held_out=int(held.sum()), model_kind=model.kind, held_out_rmse=rmse,
         held_out_smse=smse, predicted_cost=cost_mean, predicted_cost_std=cost_std, breach_probability=p_breach,
         breach_by_limit=per, fit_seconds=fit_s, optimise_seconds=opt_s, total_seconds=time.perf_counter() - t_start,
-        optimiser_message=res.message, penalised=penalised, refused=refused, notes=notes,
+        optimiser_message=res.message, policy_evals=res.n_evals, objective_start=res.initial_value,
+        objective_end=res.value, penalised=penalised, refused=refused, notes=notes,
     )  # fmt: skip
     return learner, report
 

@@ -22,7 +22,12 @@ from hil.pilco.params import POSITIVE, Positive
 
 @dataclass(frozen=True)
 class Curb:
-    """hypCurb settings (MATLAB PILCO train.m: ls 100, snr 500-1000, power 30) and the noise floor."""
+    """hypCurb settings (MATLAB PILCO train.m: ls 100, snr 500-1000, power 30) and the noise floor.
+
+    ``noise_floor`` is a noise variance in the units of the targets the evidence sees: ``fit_gp``
+    standardises each output first (``GPFitConfig.standardise``), so there it is relative to the
+    output's variance.
+    """
 
     noise_floor: float = 1e-4
     lengthscale: float = 100.0

@@ -53,6 +53,12 @@ class GPFitConfig:
     n_inducing: int = 300
     sparse_evidence: str = "subset"
     seed: int = 0
+    standardise: bool = False
+    """Fit each output on targets divided by their std (the fitted variances are scaled back), so
+    that ``curb.noise_floor`` is a fraction of each output's variance; False (default): an absolute
+    floor. On waypoint campaigns the absolute floor (1e-4) is as large as the whole variance of some
+    5 Hz state increments, yet standardised fits predicted the first policies' costs far too low
+    (10.7 predicted, 43.8 flown; docs/learning.md), so it stays an option."""
     blas_threads: int | None = 1
     """BLAS threads during the fit (None: the library's default). One, because these matrices are
     small (n <= ~1000) and OpenBLAS threads spin-waiting on a busy 2-core machine made a
@@ -176,8 +182,14 @@ def _fit_gp(x: np.ndarray, y: np.ndarray, cfg: GPFitConfig, init: GPHyperparamet
         idx = rng.choice(n, size=min(cfg.n_inducing, n), replace=False)
         xs, ys = x[idx], y[idx]
 
-    heur = initial_hyperparameters(x, y, curb)
-    start = init or heur
+    # Standardised (cfg.standardise), each output is fitted on unit-variance targets, so the noise
+    # floor and the start are relative to that output's variance.
+    var_y = y.var(0)
+    scale = np.sqrt(np.where(var_y > 1e-300, var_y, 1.0)) if cfg.standardise else np.ones(e)
+    y_unit, ys = y / scale, ys / scale
+    heur = initial_hyperparameters(x, y_unit, curb)
+    start = heur if init is None else GPHyperparameters(init.lengthscales, init.signal_var / scale**2,
+                                                         np.maximum(init.noise_var / scale**2, 2.0 * curb.noise_floor))
     ls, sf2, sn2 = np.empty((e, d)), np.empty(e), np.empty(e)
     restart_values: list[list[float]] = []
     for a in range(e):
@@ -194,6 +206,7 @@ def _fit_gp(x: np.ndarray, y: np.ndarray, cfg: GPFitConfig, init: GPHyperparamet
         l_a, s_a, n_a = unpack_raw(jnp.asarray(results[best][0]), curb)
         ls[a], sf2[a], sn2[a] = np.asarray(l_a), float(s_a), float(n_a)
 
-    hyper = GPHyperparameters(ls, sf2, sn2)
+    hyper = GPHyperparameters(ls, sf2 * scale**2, sn2 * scale**2)
+    ls, sf2, sn2 = hyper.lengthscales, hyper.signal_var, hyper.noise_var
     post = fitc_posterior(ls, sf2, sn2, x, y, z) if sparse else full_posterior(hyper, x, y)
     return GPModel(hyper, post, "fitc" if sparse else "full", x, y, restart_values, time.perf_counter() - t0)

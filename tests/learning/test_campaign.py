@@ -22,9 +22,9 @@ def _short_waypoint(tmp_path: Path) -> Path:
     return path
 
 
-def _campaign(scenario: Path, run_dir: Path, episodes: int) -> str:
+def _campaign(scenario: Path, run_dir: Path, episodes: int, *more: str) -> str:
     result = CliRunner().invoke(main, ["campaign", str(scenario), "--run-dir", str(run_dir), "--episodes", str(episodes),
-                                       "--random-episodes", "1", "--policy-iterations", "3", "--yes"])
+                                       "--random-episodes", "1", "--policy-iterations", "3", "--yes", *more])
     assert result.exit_code == 0, result.output
     return result.output
 
@@ -44,6 +44,8 @@ def test_campaign_runs_and_resumes(tmp_path: Path) -> None:
         assert key in policy_row, key
     assert policy_row["train_seconds"] > 0 and 0.0 <= policy_row["breach_probability"] <= 1.0
     assert "first_success_episode" in summary
+    settings = json.loads((run / "campaign.json").read_text())["settings"]
+    assert settings["policy_seconds"] == 0.0, "on the embedded plant the optimiser is bounded by iterations only"
     assert (run / "plots" / "cost.png").stat().st_size > 1000
 
     # The dive's log names the policy it flew, and that policy file is kept and verifies.
@@ -75,3 +77,40 @@ def test_hil_train_reports_on_a_run(tmp_path: Path) -> None:
     assert "000-random.mcap: 19 transitions" in result.output
     assert "predicted cost" in result.output and "held-out SMSE" in result.output
     assert (run / "reports" / "train-001.json").exists()
+
+
+def test_a_refused_policy_is_replaced_by_the_best_flown_one_perturbed(tmp_path: Path) -> None:
+    scenario = _short_waypoint(tmp_path)
+    run = tmp_path / "run"
+    _campaign(scenario, run, 2, "--breach-threshold", "1.0")  # random, then policy 1 flies
+    # A threshold below zero refuses every policy: the next dive explores around policy 1.
+    _campaign(scenario, run, 3, "--breach-threshold", "-1", "--on-refusal", "perturb")
+    summary = json.loads((run / "summary.json").read_text())
+    first, third = summary["episodes"][1], summary["episodes"][2]
+    assert [e["controller"] for e in summary["episodes"]] == ["random", "policy", "perturbed"]
+    assert third["policy_hash"] == first["policy_hash"] and third["predicted_cost"] is None
+    trainings = json.loads((run / "campaign.json").read_text())["trainings"]
+    assert trainings[1]["refused"] and trainings[1]["policy_hash"] != first["policy_hash"]
+    flown = read_episode(run / third["log"])
+    assert flown.metadata["controller"] == "perturbed" and flown.metadata["policy_hash"] == first["policy_hash"]
+    # ...and that dive enters the next model; with --on-refusal random (the default) the next is random.
+    report = _campaign(scenario, run, 4, "--breach-threshold", "-1")
+    again = json.loads((run / "summary.json").read_text())
+    assert again["episodes"][3]["controller"] == "random", report
+    third_training = json.loads((run / "reports" / "train-003.json").read_text())
+    assert any(line.startswith("002-perturbed.mcap:") for line in third_training["episodes_used"])
+    assert third_training["warm_start_from"] == 2, "--warm-start last: the previous training's parameters"
+
+
+def test_in_the_field_the_operator_is_asked_first_and_a_no_arms_nothing(tmp_path: Path) -> None:
+    # A vehicle link (nobody listens on port 9): the campaign asks before the PID baseline's dive;
+    # "n" ends it with a clear message, nothing flown, the run directory ready to resume.
+    run = tmp_path / "run"
+    result = CliRunner().invoke(main, ["campaign", "waypoint", "--run-dir", str(run), "--link", "mavlink:udpout:127.0.0.1:9"],
+                                input="n\n")
+    assert result.exit_code != 0
+    assert "Arm and dive?" in result.output and "the operator declined" in result.output, result.output
+    assert "stays disarmed" in result.output
+    doc = json.loads((run / "campaign.json").read_text())
+    assert doc["episodes"] == [] and doc["pid"] is None and not (run / "tests").exists()
+    assert doc["settings"]["policy_seconds"] == 40.0, "in the field the wait between dives is capped"

@@ -20,7 +20,7 @@ from hil.control.factory import make_controller
 from hil.learning.controllers import ExploreController
 
 from hil.learning.dataset import episode_data, run_dataset, smooth_features, transitions
-from hil.learning.runstate import RunDirError, RunState
+from hil.learning.runstate import RunDirError, RunState, warm_start_iteration
 from hil.learning.spec import LearningSpecError, learning_spec, saturating_cost
 from hil.learning.train import BreachLimit, breach_probability, initial_distribution
 from hil.navigation.ekf import NavNoise
@@ -237,6 +237,44 @@ def test_summary_ranks_a_completed_test_before_a_short_aborted_one(tmp_path: Pat
     ]
     camp = Campaign(state, spec, flyer=None, hooks=CampaignHooks(), envelope_pitch_rad=0.7, envelope_depth_m=20.0)  # type: ignore[arg-type]
     assert camp.summary()["pilco_best"]["index"] == 3
+
+
+def test_a_learning_pitch_limit_tightens_the_penalty_and_breach_check_only_inward(tmp_path: Path) -> None:
+    from hil.learning.campaign import Campaign, CampaignHooks
+
+    spec = learning_spec(load_scenario("waypoint"), load_envelope())
+
+    def pitch_limit(settings: dict, envelope_deg: float) -> float:
+        state = RunState.open(tmp_path / f"run{len(list(tmp_path.iterdir()))}", {"scenario": "waypoint", "seed": 0, **settings})
+        camp = Campaign(state, spec, flyer=None, hooks=CampaignHooks(), envelope_pitch_rad=np.radians(envelope_deg),  # type: ignore[arg-type]
+                        envelope_depth_m=20.0)
+        (lim,) = [lim for lim in camp.limits if lim.name == "pitch"]
+        assert lim.low == -lim.high
+        return float(np.degrees(lim.high))
+
+    assert pitch_limit({}, 45.0) == pytest.approx(45.0)
+    assert pitch_limit({"learn_pitch_limit_deg": 30.0}, 45.0) == pytest.approx(30.0)
+    assert pitch_limit({"learn_pitch_limit_deg": 60.0}, 45.0) == pytest.approx(45.0), "never wider than the envelope"
+
+
+def test_warm_start_is_the_best_flown_policy_and_skips_refused_ones() -> None:
+    trainings = [{"iteration": i, "policy_hash": f"h{i}", "refused": i == 4} for i in (1, 2, 3, 4)]
+    episodes = [
+        {"index": 0, "controller": "random", "cost": 5.0},  # random dives never warm-start a policy
+        {"index": 2, "controller": "policy", "policy_hash": "h1", "cost": 40.0},
+        {"index": 3, "controller": "policy", "policy_hash": "h2", "cost": 14.8},
+        {"index": 4, "controller": "policy", "policy_hash": "h3", "cost": 39.0},
+    ]
+    assert warm_start_iteration(episodes, trainings, "best", 5) == 2
+    assert warm_start_iteration(episodes, trainings, "last", 5) == 4
+    assert warm_start_iteration([], trainings[:1], "best", 2) == 1, "nothing flown yet: the previous training"
+    # A policy that passed its test course wins over a cheaper learning dive; a cut-short dive loses.
+    episodes[3]["success"] = True
+    assert warm_start_iteration(episodes, trainings, "best", 5) == 3
+    episodes[3].update(success=False, aborted=True, cost=1.0)
+    assert warm_start_iteration(episodes, trainings, "best", 5) == 2
+    with pytest.raises(ValueError, match="warm_start"):
+        warm_start_iteration(episodes, trainings, "newest", 5)
 
 
 def test_start_heading_spread_is_drawn_per_seed_and_leaves_positions_alone() -> None:

@@ -48,6 +48,24 @@ def test_noise_floor_holds_on_noiseless_data() -> None:
     y = np.sin(2 * x)  # noiseless: the evidence alone would push sn2 towards 0
     model = fit_gp(x, y, config=GPFitConfig(restarts=0, curb=Curb(noise_floor=1e-4)))
     assert model.hyper.noise_var[0] >= 1e-4
+    unit = fit_gp(x, y, config=GPFitConfig(restarts=0, curb=Curb(noise_floor=1e-4), standardise=True))
+    assert model.hyper.noise_var[0] > unit.hyper.noise_var[0] >= 1e-4 * y.var() * (1 - 1e-9)  # relative to var(y)
+
+
+def test_a_small_scale_output_is_fitted_like_the_same_output_at_unit_scale() -> None:
+    # 5 Hz state increments have variances near 1e-4: an absolute floor there would call most of
+    # the signal noise. Standardised, the fit is the same at any scale of the targets.
+    rng = np.random.default_rng(5)
+    x = rng.uniform(-2, 2, size=(80, 2))
+    f = np.sin(2 * x[:, :1]) * np.cos(x[:, 1:])
+    y = f + 0.05 * rng.standard_normal(f.shape)
+    unit = fit_gp(x, y, config=GPFitConfig(restarts=0, standardise=True)).hyper
+    small = fit_gp(x, 0.01 * y, config=GPFitConfig(restarts=0, standardise=True)).hyper
+    np.testing.assert_allclose(small.lengthscales, unit.lengthscales, rtol=1e-3)
+    np.testing.assert_allclose(small.noise_var, 1e-4 * unit.noise_var, rtol=1e-3)
+    assert 1e-4 * 0.05**2 * 0.5 < small.noise_var[0] < 1e-4 * 0.05**2 * 2, "the true noise, not a floor"
+    pinned = fit_gp(x, 0.01 * y, config=GPFitConfig(restarts=0)).hyper
+    assert pinned.noise_var[0] >= 1e-4 > 10 * small.noise_var[0], "the absolute floor swamps this output"
 
 
 def test_curb_penalty_is_small_inside_and_steep_outside() -> None:
