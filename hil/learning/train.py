@@ -160,7 +160,8 @@ def train_policy(
     random restarts; the first fit uses the configured restarts.
     The predicted probability of leaving ``limits`` is part of the optimised cost (``limit_penalty``
     per step). When the predicted breach probability still passes ``breach_threshold`` the policy is
-    optimised once more with the weight ``PENALISED_WEIGHT`` (``penalised``); if it is still
+    optimised once more with the weight ``PENALISED_WEIGHT`` (or ``limit_penalty`` if larger;
+    ``penalised``); if it is still
     above, ``refused`` is set and the caller must not fly it.
 
     Raises:
@@ -219,10 +220,11 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
     penalised = refused = False
     if p_breach > breach_threshold:
         penalised = True
+        weight = max(PENALISED_WEIGHT, limit_penalty)  # never weaker than the first optimisation's
         notes.append(f"predicted breach {p_breach:.3f} > {breach_threshold}: re-optimised with the probability "
-                     f"of leaving the limits weighted {PENALISED_WEIGHT:g} per step")
+                     f"of leaving the limits weighted {weight:g} per step")
         penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
-                                                      limits=limits, limit_weight=PENALISED_WEIGHT,
+                                                      limits=limits, limit_weight=weight,
                                                       time_budget_s=None if budget is None else
                                                       max(MIN_PENALISED_BUDGET_S, budget - res.seconds)), full)
         penalised_learner.model = model

@@ -324,3 +324,19 @@ def test_a_training_without_a_wall_clock_cap_repeats_exactly(explore_log: Path, 
         np.testing.assert_array_equal(np.asarray(a.params[key]), np.asarray(b.params[key]))
     assert ra.predicted_cost == rb.predicted_cost and ra.optimiser_message == rb.optimiser_message
     assert "StopIteration" not in ra.optimiser_message, "no wall-clock stop (the budget stops by StopIteration)"
+
+
+def test_a_predicted_breach_re_optimises_with_a_heavier_penalty_then_refuses(explore_log: Path, spec) -> None:  # type: ignore[no-untyped-def]
+    from hil.learning.campaign import breach_limits
+    from hil.learning.train import train_policy
+
+    data, infos = run_dataset([explore_log], spec)
+    starts = np.array([i.states[0] for i in infos])
+    limits = breach_limits(spec, np.radians(45.0), 20.0)
+    for penalty, weighted in ((5.0, "weighted 20 per step"), (30.0, "weighted 30 per step")):
+        # A threshold below zero: every policy passes it, so the re-optimisation and the refusal run.
+        _, report = train_policy(spec, data, starts, seed=3, limits=limits, breach_threshold=-1.0, policy_maxiter=2,
+                                 policy_seconds=0.0, limit_penalty=penalty)
+        assert report.penalised and report.refused
+        assert any(weighted in note for note in report.notes), report.notes
+        assert report.policy_evals > 0 and np.isfinite(report.objective_start) and np.isfinite(report.objective_end)
