@@ -20,7 +20,7 @@ from hil.control.factory import make_controller
 from hil.episode.states import EpisodeResult
 from hil.learning.controllers import ExploreController, PerturbedPolicyController, PolicyController
 from hil.learning.dataset import episode_data, run_dataset
-from hil.learning.runstate import RunState, best_flown, dumps, warm_start_iteration
+from hil.learning.runstate import RunState, best_flown, dumps, training_of, warm_start_iteration
 from hil.learning.spec import LearningSpec, saturating_cost
 from hil.learning.train import (
     LIMIT_PENALTY,
@@ -170,7 +170,7 @@ class Campaign:
             await self._explore()
             return
         index = len(self.state.episodes)
-        training = next(t for t in self.state.trainings if t["policy_hash"] == best["policy_hash"])
+        training = training_of(self.state.trainings, best["policy_hash"])
         self._confirm(f"Dive {index}: policy {best['policy_hash'][:12]} (the best so far) with random perturbations "
                       f"for {self.spec.scenario.training.duration_s:g} s.")
         self.hooks.on_stage(f"episode {index}: policy {training['iteration']} perturbed")

@@ -101,9 +101,12 @@ def warm_start_iteration(episodes: list[dict[str, Any]], trainings: list[dict[st
     if mode not in ("best", "last"):
         raise ValueError(f"warm_start must be 'best' or 'last', not {mode!r}")
     best = best_flown(episodes, trainings) if mode == "best" else None
-    if best is None:
-        return iteration - 1
-    return next(int(t["iteration"]) for t in trainings if t["policy_hash"] == best["policy_hash"])
+    return iteration - 1 if best is None else int(training_of(trainings, best["policy_hash"])["iteration"])
+
+
+def training_of(trainings: list[dict[str, Any]], policy_hash: str) -> dict[str, Any]:
+    """The training record that produced the policy with this hash."""
+    return next(t for t in trainings if t["policy_hash"] == policy_hash)
 
 
 def dumps(doc: Any) -> str:

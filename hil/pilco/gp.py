@@ -207,6 +207,6 @@ def _fit_gp(x: np.ndarray, y: np.ndarray, cfg: GPFitConfig, init: GPHyperparamet
         ls[a], sf2[a], sn2[a] = np.asarray(l_a), float(s_a), float(n_a)
 
     hyper = GPHyperparameters(ls, sf2 * scale**2, sn2 * scale**2)
-    ls, sf2, sn2 = hyper.lengthscales, hyper.signal_var, hyper.noise_var
-    post = fitc_posterior(ls, sf2, sn2, x, y, z) if sparse else full_posterior(hyper, x, y)
+    post = (fitc_posterior(hyper.lengthscales, hyper.signal_var, hyper.noise_var, x, y, z) if sparse
+            else full_posterior(hyper, x, y))
     return GPModel(hyper, post, "fitc" if sparse else "full", x, y, restart_values, time.perf_counter() - t0)
