@@ -148,13 +148,16 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
               help="Start each policy optimisation from the last policy (PILCO's usual), or from the one that flew best so far.")
 @click.option("--on-refusal", type=click.Choice(["random", "perturb"]), default="random", show_default=True,
               help="In place of a refused policy, fly random actuation, or the best policy so far with random perturbations.")
+@click.option("--policy-noise/--no-policy-noise", default=True, show_default=True,
+              help="In the predicted rollouts the policy acts on states with the measurement noise measured in the "
+                   "logs (the model's smoothed data leaves it out), so that gains on noisy inputs cost what they cost in flight.")
 @click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
 @click.option("--yes", is_flag=True, help="Do not ask before each dive (SIL, CI).")
 @one_line_errors
 def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: int, max_episodes: int, n_random: int,
                      stop_on_success: bool, breach_threshold: float, policy_maxiter: int, policy_seconds: float | None,
                      limit_penalty: float, learn_pitch_limit_deg: float | None, warm_start: str, on_refusal: str,
-                     envelope_file: Path | None, yes: bool) -> None:
+                     policy_noise: bool, envelope_file: Path | None, yes: bool) -> None:
     """Learn SCENARIO's controller with PILCO: explore, then train and dive, side by side with PID."""
     scenario, envelope = _setup(scenario_name, envelope_file)
     spec = learning_spec(scenario, envelope)
@@ -171,7 +174,7 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
                 "stop_on_success": stop_on_success, "breach_threshold": breach_threshold, "policy_maxiter": policy_maxiter,
                 "policy_seconds": policy_seconds, "limit_penalty": limit_penalty,
                 "learn_pitch_limit_deg": learn_pitch_limit_deg,
-                "warm_start": warm_start, "on_refusal": on_refusal, "yes": yes}
+                "warm_start": warm_start, "on_refusal": on_refusal, "policy_noise": policy_noise, "yes": yes}
     state = RunState.open(run_dir, settings)
     flyer = SilFlyer(url, scenario, envelope) if embedded else FieldFlyer(url, scenario, envelope)
     console = Console()
@@ -234,6 +237,8 @@ def train_command(run_dir: Path, envelope_file: Path | None) -> None:
     campaign = Campaign(state, spec, _NoFlyer(settings["link"], scenario, envelope), CampaignHooks(),
                         envelope_pitch_rad=envelope.max_pitch_rad, envelope_depth_m=envelope.hard_max_depth_m)
     report = asyncio.run(campaign.train_next())
+    if report is None:
+        raise click.ClickException(f"{state.trainings[-1]['failed']}; see {run_dir / 'reports'}")
     training = state.trainings[-1]
     for line in training["episodes_used"]:
         click.echo(f"  {line}")

@@ -19,7 +19,7 @@ from hil.control.base import Controller
 from hil.control.factory import make_controller
 from hil.episode.states import EpisodeResult
 from hil.learning.controllers import ExploreController, PerturbedPolicyController, PolicyController
-from hil.learning.dataset import episode_data, run_dataset
+from hil.learning.dataset import episode_data, measurement_noise, run_dataset
 from hil.learning.runstate import RunState, best_flown, dumps, training_of, warm_start_iteration
 from hil.learning.spec import LearningSpec, saturating_cost
 from hil.learning.train import (
@@ -33,6 +33,7 @@ from hil.learning.train import (
     save_params,
     train_policy,
 )
+from hil.pilco.errors import NumericalError
 from hil.pilco.policy_file import load_policy, save_policy
 from hil.tasks import task_metrics
 
@@ -191,8 +192,8 @@ class Campaign:
         # else: resumed after a training, before its dive: fly what was trained
         training = self.state.trainings[-1]
         if training["refused"]:
-            self.hooks.on_stage(f"policy {training['iteration']} refused (predicted breach "
-                                f"{training['breach_probability']:.3f}): exploring instead")
+            why = training.get("failed") or f"predicted breach {training['breach_probability']:.3f}"
+            self.hooks.on_stage(f"policy {training['iteration']} refused ({why}): exploring instead")
             await self._explore_instead()
             training["consumed"] = True
             self.state.save()
@@ -217,11 +218,12 @@ class Campaign:
         training["consumed"] = True
         self._record(index, "policy", path, result, training, metrics, report)
 
-    async def train_next(self) -> TrainReport:
-        """Train the next policy from every learning dive in the run (``hil train``)."""
+    async def train_next(self) -> TrainReport | None:
+        """Train the next policy from every learning dive in the run (``hil train``); None when the
+        training failed numerically (its report says why)."""
         return await self._train(len(self.state.trainings) + 1)
 
-    async def _train(self, iteration: int) -> TrainReport:
+    async def _train(self, iteration: int) -> TrainReport | None:
         self.hooks.on_stage(f"training policy {iteration}")
         data, infos = run_dataset(sorted(self.state.root.glob("episodes/*.mcap")), self.spec)
         starts = np.array([i.states[0] for i in infos if len(i.states)])
@@ -245,6 +247,12 @@ class Campaign:
                                           self.settings.get("warm_start", "last"), iteration)
         previous = self.state.root / "policies" / f"params-{start_from:03d}.npz"
         previous_gp = self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz"
+        if not previous.exists() or not previous_gp.exists():
+            # after a failed training (no files of its own), warm-start from the last that wrote them
+            older = sorted(self.state.root.glob("policies/params-*.npz"))
+            previous = previous if previous.exists() or not older else older[-1]
+            older_gp = sorted(self.state.root.glob("policies/gp-*.npz"))
+            previous_gp = previous_gp if previous_gp.exists() or not older_gp else older_gp[-1]
         stop = asyncio.Event()
         watcher = asyncio.create_task(self.flyer.watch_health(stop, self.state.path("link-health.jsonl")))
         try:
@@ -255,7 +263,20 @@ class Campaign:
                 breach_threshold=self.settings["breach_threshold"], policy_maxiter=self.settings["policy_maxiter"],
                 policy_seconds=self.settings.get("policy_seconds", POLICY_TIME_BUDGET_S),
                 limit_penalty=self.settings.get("limit_penalty", LIMIT_PENALTY),
+                obs_noise=measurement_noise(infos) if self.settings.get("policy_noise", True) else None,
             )  # fmt: skip
+        except NumericalError as exc:
+            # A numerical failure loses nothing: it is recorded as a refused training (no policy),
+            # the campaign explores instead, and the next training starts from the last good files.
+            note = f"training failed numerically, no policy: {type(exc).__name__}: {exc}"
+            self.hooks.on_stage(note)
+            doc = {"iteration": iteration, "policy": None, "policy_hash": None, "refused": True, "failed": note,
+                   "predicted_cost": None, "breach_probability": None, "total_seconds": None,
+                   "episodes_used": [f"{i.path.name}: {i.note}" for i in infos], "warm_start_from": None}
+            self.state.path("reports", f"train-{iteration:03d}.json").write_text(dumps(doc))
+            self.state.trainings.append(doc)
+            self.state.save()
+            return None
         finally:
             stop.set()
             await watcher
@@ -268,7 +289,7 @@ class Campaign:
             save_hyper(self.state.path("policies", f"gp-{iteration:03d}.npz"), learner.model.hyper)
         doc = {"iteration": iteration, "policy": str(policy_path.relative_to(self.state.root)), "policy_hash": policy_hash,
                "episodes_used": [f"{i.path.name}: {i.note}" for i in infos],
-               "warm_start_from": start_from if previous.exists() else None, **report.as_dict()}
+               "warm_start_from": int(previous.stem.split("-")[1]) if previous.exists() else None, **report.as_dict()}
         self.state.path("reports", f"train-{iteration:03d}.json").write_text(dumps(doc))
         self.state.trainings.append(doc)
         self.state.save()

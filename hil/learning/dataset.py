@@ -34,6 +34,8 @@ class EpisodeData:
         recovered: the log was recovered from a killed dive (it contributes what it holds).
         aborted: the episode ended by an envelope abort or crash.
         note: a line on what was used.
+        residual_var: (D,) mean square of the measured features minus their smoothed values: the
+            noise the policy flies on that the model's data does not carry (0 unsmoothed or unlogged).
     """
 
     path: Path
@@ -43,6 +45,7 @@ class EpisodeData:
     recovered: bool
     aborted: bool
     note: str
+    residual_var: np.ndarray | None = None
 
 
 def episode_data(path: Path, spec: LearningSpec, *, smooth: bool = True) -> EpisodeData:
@@ -71,15 +74,36 @@ def episode_data(path: Path, spec: LearningSpec, *, smooth: bool = True) -> Epis
         # dynamics depend on.
         for name, col in memory_columns(actions, spec).items():
             states[:, spec.state_names.index(name)] = col
+    residual = np.zeros(spec.state_dim)
     if smooth:
-        states = smooth_features(states, spec)
+        raw, states = states, smooth_features(states, spec)
+        diff = raw - states
+        for i in spec.angle_indices:
+            diff[:, i] = wrap(diff[:, i])
+        finite = np.isfinite(diff).all(axis=1)
+        if finite.any():
+            residual = np.mean(diff[finite] ** 2, axis=0)
     ok = np.isfinite(states).all(axis=1) & np.isfinite(actions).all(axis=1)
     n = int(np.sum(ok[:-1] & ok[1:])) if len(ok) > 1 else 0
     aborted = bool(log.results.get("aborted", False)) if log.results else True
     note = f"{n} transitions" + (" (recovered after a kill: what the log holds)" if log.recovered else "")
     if aborted:
         note += f"; ended by {log.results.get('abort_limit') or 'an abort'}" if log.results else "; no results (killed)"
-    return EpisodeData(path, states, actions, n, log.recovered, aborted, note)
+    return EpisodeData(path, states, actions, n, log.recovered, aborted, note, residual)
+
+
+def measurement_noise(infos: list[EpisodeData]) -> np.ndarray | None:
+    """Per-feature variance of the measurement noise the model's smoothed data leaves out, pooled over
+    the episodes by their ticks (each ``residual_var``); None when no episode measured it.
+
+    The policy acts on the navigation filter's unsmoothed output. Savitzky-Golay residuals slightly
+    underestimate white noise (by its centre tap, a quarter at 9 ticks); kept as measured.
+    """
+    parts = [(len(i.states), i.residual_var) for i in infos if i.residual_var is not None and len(i.states)]
+    if not parts:
+        return None
+    n = np.array([p[0] for p in parts], float)
+    return np.sum(n[:, None] * np.stack([p[1] for p in parts]), axis=0) / n.sum()
 
 
 def _feature_columns(log: EpisodeLog, spec: LearningSpec) -> dict[str, np.ndarray] | None:

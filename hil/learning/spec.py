@@ -67,6 +67,10 @@ class LearningSpec:
         smoothing_s: width of the zero-phase smoothing of logged features before they become
             training transitions, s (``hil.learning.dataset.smooth_features``); 0 turns it off.
         lag_s: time constant of the ``lag.<action>`` features, s (the propeller's first-order lag).
+        bias_limit: the linear policy's largest bias, rad (the scenario's [policy] bias_limit_deg).
+        policy_squash: the saturation of the policy's output (the scenario's [policy] policy_squash).
+        policy_mask: (F, Dp) which policy inputs each action's linear gains may use (the scenario's
+            [policy] channels; None: all).
         policy_inputs: the state entries the policy sees (None: all). The rest is there for the
             dynamics model only: z, for the free surface, is needed to predict the first seconds of a
             dive from the surface, but a policy fed z meets on the test course depths it never flew.
@@ -89,6 +93,9 @@ class LearningSpec:
     smoothing_s: float = 1.5
     policy_inputs: tuple[int, ...] | None = None
     lag_s: float = 1.0
+    bias_limit: float = float(np.pi / 2)
+    policy_squash: str = "sin"
+    policy_mask: tuple[tuple[bool, ...], ...] | None = None
 
     @property
     def state_dim(self) -> int:
@@ -120,7 +127,8 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
 
     The state is the scenario's policy state followed by ``extra_state`` (NavState fields, cost weight 0):
     the argument, else the scenario's [policy] extra_state, else ``DEFAULT_EXTRA_STATE``. An
-    ``extra_state`` argument also sets aside the scenario's policy_inputs: the policy sees all.
+    ``extra_state`` argument also sets aside the scenario's policy_inputs and channels: the policy
+    sees all, every action with every input.
 
     Raises:
         LearningSpecError: unknown action names or inconsistent lengths.
@@ -143,6 +151,7 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         raise LearningSpecError(f"{scenario.source}: cost weights and target must match the policy state")
     horizon = int(round(scenario.training.duration_s * scenario.control_rate_hz))
     policy_names = pol.policy_inputs if extra_state is None else None
+    channels = pol.channels if extra_state is None else None  # they name the scenario's inputs
     if extra_state is None:
         extra_state = pol.extra_state if pol.extra_state is not None else DEFAULT_EXTRA_STATE
     extras = tuple(n for n in extra_state if n not in pol.state_names)
@@ -157,6 +166,15 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         if missing:
             raise LearningSpecError(f"{scenario.source}: policy_inputs {missing} are not in the learned state {list(names)}")
         policy_inputs = tuple(names.index(n) for n in policy_names)
+    seen = [names[i] for i in policy_inputs] if policy_inputs is not None else list(names)
+    mask = None
+    if channels is not None:
+        chan = dict(channels)
+        for action, inputs in chan.items():
+            missing = [n for n in inputs if n not in seen]
+            if missing:
+                raise LearningSpecError(f"{scenario.source}: channels: {action} uses {missing}, not among the policy's inputs {seen}")
+        mask = tuple(tuple(n in chan[a] if a in chan else True for n in seen) for a in pol.actions)
     return LearningSpec(
         scenario=scenario,
         state_names=names,
@@ -172,6 +190,9 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         smoothing_s=pol.smoothing_s,
         policy_inputs=policy_inputs,
         lag_s=pol.action_lag_s,
+        bias_limit=pol.bias_limit_rad,
+        policy_squash=pol.policy_squash,
+        policy_mask=mask,
     )
 
 

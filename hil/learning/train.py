@@ -61,6 +61,8 @@ class TrainReport:
     penalised: bool = False
     refused: bool = False
     notes: list[str] = field(default_factory=list)
+    policy_input_noise_sd: dict[str, float] = field(default_factory=dict)
+    """Std of the measurement noise on each state the policy acts on, as given to the rollouts (units of the state)."""
 
     def as_dict(self) -> dict[str, Any]:
         """For the report file and the campaign table."""
@@ -84,6 +86,10 @@ POLICY_RESTARTS = 0
 Off: with 8, waypoint seed 1 left its propeller-off local optimum (learning-dive costs 28-47 instead
 of 40-48) but passed no test; with a start-heading spread as well, seed 0 passed none in 10 dives
 (docs/learning.md)."""
+NOISE_GAIN_LIMIT = 0.1
+"""With the measured policy-input noise: one std of an input's noise may move the linear policy's
+pre-squash output at most this much, rad (``PilcoConfig.noise_gain_limit``; about 1.5 deg of fin or
+150 rpm per input). The PID's own gains, in these units, use 0.01-0.04 of it."""
 PENALISED_WEIGHT = 20.0
 """Per-step weight of the predicted breach probability in the re-optimisation after a predicted breach."""
 
@@ -91,8 +97,9 @@ PENALISED_WEIGHT = 20.0
 def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, *, seed: int,
                  policy_maxiter: int = 40, n_centres: int = 10,
                  limits: list[BreachLimit] | None = None, limit_weight: float = 0.0,
-                 time_budget_s: float | None = POLICY_TIME_BUDGET_S) -> PilcoConfig:
-    """The PILCO settings for a scenario (sparse above the scenario's limit; limits penalised if weighted)."""
+                 time_budget_s: float | None = POLICY_TIME_BUDGET_S, obs_noise: np.ndarray | None = None) -> PilcoConfig:
+    """The PILCO settings for a scenario (sparse above the scenario's limit; limits penalised if weighted;
+    ``obs_noise``: (D,) variance of the noise on the state the policy acts on)."""
     return PilcoConfig(
         state_dim=spec.state_dim, action_dim=spec.action_dim, horizon=spec.horizon,
         u_max=np.ones(spec.action_dim), init_mean=init_mean, init_cov=init_cov,
@@ -100,7 +107,9 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         cost_weights=np.diag(np.asarray(spec.cost_weights, float)),
         state_limits=tuple((lim.index, lim.low, lim.high) for lim in (limits or [])), limit_weight=limit_weight,
         policy_inputs=spec.policy_inputs, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres, policy_maxiter=policy_maxiter, seed=seed,
-        policy_time_budget=time_budget_s, policy_restarts=POLICY_RESTARTS,
+        policy_time_budget=time_budget_s, policy_restarts=POLICY_RESTARTS, linear_bias_limit=spec.bias_limit,
+        obs_noise=obs_noise, noise_gain_limit=NOISE_GAIN_LIMIT, policy_squash=spec.policy_squash,
+        linear_mask=None if spec.policy_mask is None else np.array(spec.policy_mask, bool),
         gp=GPFitConfig(restarts=1, sparse_threshold=spec.sparse_limit, n_inducing=min(spec.n_inducing, spec.sparse_limit), seed=seed),
     )  # fmt: skip
 
@@ -153,6 +162,7 @@ def train_policy(
     policy_maxiter: int = 40,
     policy_seconds: float = POLICY_TIME_BUDGET_S,
     limit_penalty: float = LIMIT_PENALTY,
+    obs_noise: np.ndarray | None = None,
 ) -> tuple[PilcoLearner, TrainReport]:
     """Fit the GP on all transitions, optimise the policy (warm start), predict cost and breach risk.
 
@@ -162,7 +172,8 @@ def train_policy(
     per step). When the predicted breach probability still passes ``breach_threshold`` the policy is
     optimised once more with the weight ``PENALISED_WEIGHT`` (or ``limit_penalty`` if larger;
     ``penalised``); if it is still
-    above, ``refused`` is set and the caller must not fly it.
+    above, ``refused`` is set and the caller must not fly it. ``obs_noise``: (D,) variance of the
+    measurement noise on the policy's inputs, in every rollout (e.g. ``dataset.measurement_noise``).
 
     Raises:
         DatasetError, NumericalError: from the PILCO library (too little data, numerical failure).
@@ -172,20 +183,22 @@ def train_policy(
         return _train_policy(spec, data, starts, seed=seed, previous_params=previous_params,
                              previous_hyper=previous_hyper, limits=limits, breach_threshold=breach_threshold,
                              policy_maxiter=policy_maxiter, policy_seconds=policy_seconds,
-                             limit_penalty=limit_penalty)
+                             limit_penalty=limit_penalty, obs_noise=obs_noise)
 
 
 def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.ndarray], starts: np.ndarray, *,
                   seed: int, previous_params: dict[str, np.ndarray] | None, previous_hyper: GPHyperparameters | None,
                   limits: list[BreachLimit] | None, breach_threshold: float,
-                  policy_maxiter: int, policy_seconds: float, limit_penalty: float) -> tuple[PilcoLearner, TrainReport]:
+                  policy_maxiter: int, policy_seconds: float, limit_penalty: float,
+                  obs_noise: np.ndarray | None) -> tuple[PilcoLearner, TrainReport]:
     t_start = time.perf_counter()
     x, u, x_next = data
     notes: list[str] = []
     mean0, cov0 = initial_distribution(starts)
     budget = policy_seconds if policy_seconds > 0 else None
     learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
-                                        limits=limits, limit_weight=limit_penalty, time_budget_s=budget))
+                                        limits=limits, limit_weight=limit_penalty, time_budget_s=budget,
+                                        obs_noise=obs_noise))
     full = Dataset(spec.state_dim, spec.action_dim)
     full.add_transitions(x, u, x_next)
     learner.dataset = full
@@ -224,7 +237,7 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         notes.append(f"predicted breach {p_breach:.3f} > {breach_threshold}: re-optimised with the probability "
                      f"of leaving the limits weighted {weight:g} per step")
         penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
-                                                      limits=limits, limit_weight=weight,
+                                                      limits=limits, limit_weight=weight, obs_noise=obs_noise,
                                                       time_budget_s=None if budget is None else
                                                       max(MIN_PENALISED_BUDGET_S, budget - res.seconds)), full)
         penalised_learner.model = model
@@ -246,6 +259,8 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         breach_by_limit=per, fit_seconds=fit_s, optimise_seconds=opt_s, total_seconds=time.perf_counter() - t_start,
         optimiser_message=res.message, policy_evals=res.n_evals, objective_start=res.initial_value,
         objective_end=res.value, penalised=penalised, refused=refused, notes=notes,
+        policy_input_noise_sd={} if obs_noise is None else
+        {n: float(math.sqrt(v)) for n, v in zip(spec.state_names, obs_noise)},
     )  # fmt: skip
     return learner, report
 

@@ -79,9 +79,20 @@ class PilcoConfig:
             of leaving them, times ``limit_weight``, is added to each step's expected cost (0: off).
         linear_gain_limit: for the linear policy, bound each gain so that one std of its input (in
             the dataset) moves the pre-squash output at most this much, rad (None: unbounded).
+        linear_bias_limit: with those bounds, the linear policy's bias is bounded by this, rad
+            (pi / 2: up to the squash's peak; see :meth:`LinearPolicy.param_bounds`).
         policy_restarts: before each improvement, this many random parameter draws are scored by
             their expected return beside the current parameters, and the optimiser starts from the
             best (a cheap escape from the local optimum a warm start sits in; 0: off).
+        obs_noise: (D,) variance of the measurement noise on the state the policy acts on, for the
+            rollout's policy step (None: the policy sees the state itself). A model trained on
+            smoothed data never sees this noise; without it, gains on noisy inputs look free.
+        noise_gain_limit: with ``obs_noise`` and ``linear_gain_limit``, also bound each linear gain so
+            that one std of its input's noise moves the pre-squash output at most this much, rad (None:
+            off). Even with the noise in the rollouts, fins swinging on noise cost the model little
+            (the GP's mean is smooth in the action), and in flight they cost speed.
+        linear_mask: (F, Dp) booleans, the linear policy's gains allowed to be non-zero (None: all),
+            e.g. one control channel per action, as an autopilot's loops are.
         pad_step: support points are padded to a multiple of this (one compile per bucket).
     """
 
@@ -108,7 +119,11 @@ class PilcoConfig:
     state_limits: tuple[tuple[int, float, float], ...] = ()
     limit_weight: float = 0.0
     linear_gain_limit: float | None = 1.5
+    linear_bias_limit: float = float(np.pi / 2)
     policy_restarts: int = 0
+    obs_noise: Any = None
+    noise_gain_limit: float | None = None
+    linear_mask: Any = None
     pad_step: int = 64
     seed: int = 0
 
@@ -159,6 +174,7 @@ class PilcoLearner:
             self.cost.weights,
             tuple(config.state_limits),
             config.limit_weight,
+            None if config.obs_noise is None else np.asarray(config.obs_noise, float),
         )
         self.dataset = dataset if dataset is not None else Dataset(config.state_dim, config.action_dim)
         if (self.dataset.state_dim, self.dataset.action_dim) != (config.state_dim, config.action_dim):
@@ -276,11 +292,21 @@ class PilcoLearner:
     def _draw_params(self, restart: bool = False) -> Params:
         """Fresh policy parameters (the policy's own initialisation, from ``self.rng``)."""
         kw = {} if self.config.policy_lengthscales is None else {"lengthscales": self.config.policy_lengthscales}
-        params = self.policy.init_params(self.rng, *self._init_inputs, **kw)
+        params = self._masked(self.policy.init_params(self.rng, *self._init_inputs, **kw))
         if restart and isinstance(self.policy, LinearPolicy):
             # A linear policy starts at zero bias, i.e. mid-range actions: a restart needs other operating points too.
-            params["bias"] = self.rng.uniform(-np.pi / 2, np.pi / 2, size=params["bias"].shape)
+            b = self.config.linear_bias_limit
+            params["bias"] = self.rng.uniform(-b, b, size=params["bias"].shape)
         return params
+
+    def _masked(self, params: Params) -> Params:
+        """The linear policy's parameters with the gains outside ``linear_mask`` set to zero."""
+        if self.config.linear_mask is None or not isinstance(self.policy, LinearPolicy):
+            return params
+        mask = np.asarray(self.config.linear_mask, bool)
+        if mask.shape != (self.policy.action_dim, self.policy.input_dim):
+            raise ConfigError(f"linear_mask has shape {mask.shape}, expected {(self.policy.action_dim, self.policy.input_dim)}")
+        return {**params, "weights": np.where(mask, np.asarray(params["weights"], float), 0.0)}
 
     def screen_restarts(self) -> tuple[int, float]:
         """Score ``policy_restarts`` random draws and the current parameters; keep the best.
@@ -305,6 +331,7 @@ class PilcoLearner:
         The screening's time counts against ``policy_time_budget``.
         """
         t0 = time.perf_counter()
+        self.params = self._masked(self.params)
         if self.config.policy_restarts > 0:
             self.screen_restarts()
         budget = self.config.policy_time_budget
@@ -324,10 +351,27 @@ class PilcoLearner:
         return res
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
-        if not isinstance(self.policy, LinearPolicy) or self.config.linear_gain_limit is None or len(self.dataset) < 2:
+        if not isinstance(self.policy, LinearPolicy):
             return None
-        z = augment(self.dataset.states, self.spec.angle_indices)[:, list(self.spec.policy_inputs)]  # type: ignore[arg-type]
-        return self.policy.param_bounds(z.std(axis=0), self.config.linear_gain_limit)
+        n = self.policy.n_params
+        low, high = np.full(n, -np.inf), np.full(n, np.inf)
+        if self.config.linear_gain_limit is not None and len(self.dataset) >= 2:
+            pin = list(self.spec.policy_inputs)  # type: ignore[arg-type]
+            scale = augment(self.dataset.states, self.spec.angle_indices)[:, pin].std(axis=0)
+            if self.config.obs_noise is not None and self.config.noise_gain_limit is not None:
+                # z = [x, sin x_a, cos x_a]; a sin/cos feature's noise is at most its angle's (|d sin x/dx| <= 1)
+                noise = np.asarray(self.config.obs_noise, float)
+                noise_sd = np.sqrt(np.r_[noise, np.tile(noise[list(self.spec.angle_indices)], 2)][pin])
+                # |W_fj| <= min(gain_limit / std_j, noise_gain_limit / noise_sd_j), as one input scale
+                scale = np.maximum(scale, noise_sd * self.config.linear_gain_limit / self.config.noise_gain_limit)
+            low, high = self.policy.param_bounds(scale, self.config.linear_gain_limit, self.config.linear_bias_limit)
+        if self.config.linear_mask is not None:
+            ones = {"weights": np.ones((self.policy.action_dim, self.policy.input_dim)), "bias": np.ones(self.policy.action_dim)}
+            free = self.policy.flatten(self._masked(ones)) > 0
+            low, high = np.where(free, low, 0.0), np.where(free, high, 0.0)
+        if not (np.isfinite(low).any() or np.isfinite(high).any()):
+            return None
+        return low, high
 
     def expected_return(self, *, with_grad: bool = False) -> tuple[float, np.ndarray | None]:
         """Predicted summed expected cost of the current policy (and gradient)."""

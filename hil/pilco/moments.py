@@ -134,6 +134,46 @@ def squash_moments(m: Any, s: Any, u_max: Any) -> Moments:
     return sin_moments(m, s, np.arange(f), jnp.zeros(f), u_max)
 
 
+def _clipped_sin(x: Any) -> Any:
+    return jnp.sin(jnp.clip(x, -np.pi / 2, np.pi / 2))
+
+
+_GH1 = np.polynomial.hermite.hermgauss(40)
+_GH2 = np.polynomial.hermite.hermgauss(20)
+
+
+def clipped_sin_moments(m: Any, s: Any, u_max: Any) -> Moments:
+    """Saturation ``u = u_max sin(clip(x, -pi/2, pi/2))`` of an (F,) Gaussian, by Gauss-Hermite quadrature.
+
+    The sine without the clip turns back past its peak; clipped, it holds the full action there
+    (monotonic), and has no closed-form moments. The map is elementwise, so each mean, variance and
+    ``C = diag(E[u'])`` (Stein's lemma; the map is Lipschitz) is a 1-D quadrature (40 nodes) of its
+    marginal, and each covariance a 2-D one (20 x 20) of its pair, factorised by hand with the
+    variances and correlation clamped: a rollout's covariance may be a little indefinite, and a
+    full Cholesky of it would be NaN.
+    """
+    f = m.shape[0]
+    sd = jnp.sqrt(jnp.maximum(jnp.diag(s), 1e-18))
+    t1, w1 = _GH1[0], _GH1[1] / np.sqrt(np.pi)
+    x1 = m[:, None] + np.sqrt(2.0) * sd[:, None] * t1[None, :]
+    g1 = u_max[:, None] * _clipped_sin(x1)
+    mean = g1 @ w1
+    var = (g1 * g1) @ w1 - mean * mean
+    slope = (u_max[:, None] * jnp.where(jnp.abs(x1) < np.pi / 2, jnp.cos(x1), 0.0)) @ w1
+    t2 = np.sqrt(2.0) * np.stack(np.meshgrid(_GH2[0], _GH2[0], indexing="ij"), axis=-1).reshape(-1, 2)
+    w2 = np.outer(_GH2[1], _GH2[1]).ravel() / np.pi
+    cov = jnp.diag(var)
+    for i in range(f):
+        for j in range(i + 1, f):
+            c = jnp.clip(s[i, j] / sd[i], -sd[j], sd[j])  # L21 of the pair's Cholesky, |corr| <= 1
+            b = jnp.sqrt(jnp.maximum(sd[j] ** 2 - c * c, 1e-18))
+            xi = m[i] + sd[i] * t2[:, 0]
+            xj = m[j] + c * t2[:, 0] + b * t2[:, 1]
+            e = w2 @ (u_max[i] * _clipped_sin(xi) * u_max[j] * _clipped_sin(xj))
+            cov = cov.at[i, j].set(e - mean[i] * mean[j]).at[j, i].set(e - mean[i] * mean[j])
+    return mean, cov, jnp.diag(slope)
+
+
 def sat_moments(m: Any, s: Any, u_max: Any) -> Moments:
     """Saturation ``u = u_max (9 sin x + sin 3x) / 8`` of an (F,) Gaussian (MATLAB PILCO's gSat).
 

@@ -53,11 +53,13 @@ def loop_arrays(
     cost_weights: np.ndarray,
     state_limits: tuple[tuple[int, float, float], ...] = (),
     limit_weight: float = 0.0,
+    obs_noise: np.ndarray | None = None,
 ) -> LoopArrays:
     """Validate shapes and the initial covariance, and convert to JAX arrays.
 
     ``state_limits``: (state index, low, high) boxes whose predicted probability of being left is
     added to the return with ``limit_weight`` per step (a soft constraint; +-inf for one-sided).
+    ``obs_noise``: (D,) variance of the measurement noise on the state the policy sees (None: 0).
 
     Raises:
         ConfigError: a shape does not match the spec.
@@ -82,7 +84,10 @@ def loop_arrays(
         low[i], high[i] = max(lo, -OPEN_LIMIT), min(hi, OPEN_LIMIT)
     if not (np.isfinite(limit_weight) and limit_weight >= 0):
         raise ConfigError(f"limit_weight must be finite and >= 0, got {limit_weight}")
-    arrays = (u_max, init_mean, cov, cost_target, cost_weights, low, high, limit_weight)
+    noise = np.zeros(d) if obs_noise is None else np.asarray(obs_noise, float)
+    if noise.shape != (d,) or not np.all(np.isfinite(noise) & (noise >= 0)):
+        raise ConfigError(f"obs_noise must be {d} finite variances >= 0, got {noise}")
+    arrays = (u_max, init_mean, cov, cost_target, cost_weights, low, high, limit_weight, noise)
     return LoopArrays(*(jnp.asarray(a, dtype=jnp.float64) for a in arrays))
 
 

@@ -17,13 +17,15 @@ from hil.pilco._jax import jax, jnp
 from hil.pilco.errors import ConfigError
 from hil.pilco.kernels import se_ard
 from hil.pilco.linalg import cho_solve, cholesky
-from hil.pilco.moments import Moments, gp_moments, sat_moments, squash_moments
+from hil.pilco.moments import Moments, clipped_sin_moments, gp_moments, sat_moments, squash_moments
 from hil.pilco.posterior import GPPosterior
 
 Params = dict[str, Any]
 
 #: Saturations of the policy output: name -> moments of the squashed action (numpy twin in policy_file).
-SQUASH_MOMENTS = {"sin": squash_moments, "sat": sat_moments}
+#: "sin_clip" is ``u_max sin(clip(u0, -pi/2, pi/2))``: full action, never less, beyond the squash's
+#: peak, where the sine would turn back and flip the feedback's sign (moments by quadrature).
+SQUASH_MOMENTS = {"sin": squash_moments, "sat": sat_moments, "sin_clip": clipped_sin_moments}
 
 
 def _check_squash(squash: str) -> None:
@@ -141,17 +143,24 @@ class LinearPolicy(_FlatParams):
         w = params["weights"]
         return w @ m + params["bias"], w @ s @ w.T, w.T
 
-    def param_bounds(self, input_scale: np.ndarray, gain_limit: float) -> tuple[np.ndarray, np.ndarray]:
-        """Flat (low, high) bounds: ``|W_fj| <= gain_limit / input_scale_j``, ``|b_f| <= pi / 2``.
+    def param_bounds(
+        self, input_scale: np.ndarray, gain_limit: float, bias_limit: float = np.pi / 2
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Flat (low, high) bounds: ``|W_fj| <= gain_limit / input_scale_j``, ``|b_f| <= bias_limit`` (rad).
 
         The sine squash is monotonic only on [-pi/2, pi/2]: unbounded, the optimiser finds gains whose
         pre-squash swings over several periods, a policy that fits the model's few trajectories and
         flies nothing else. With each input's spread (``input_scale``, e.g. its std in the data)
-        scaled to at most ``gain_limit`` rad, the squashed map stays close to monotonic.
+        scaled to at most ``gain_limit`` rad, the squashed map stays close to monotonic. A bias at the
+        squash's peak (pi / 2) makes the action an even function of the feedback, ``u_max cos(W x)``: full
+        deflection that any input, of either sign, can only reduce; ``bias_limit`` below pi / 2 keeps the
+        feedback's sign.
         """
         scale = np.maximum(np.asarray(input_scale, float), 1e-9)
         w = np.broadcast_to(gain_limit / scale, (self.action_dim, self.input_dim))
-        high = self.flatten({"weights": w, "bias": np.full(self.action_dim, np.pi / 2)})
+        if not 0.0 < bias_limit <= np.pi / 2:
+            raise ConfigError(f"bias_limit must lie in (0, pi/2] rad, got {bias_limit}")
+        high = self.flatten({"weights": w, "bias": np.full(self.action_dim, bias_limit)})
         return -high, high
 
     def export(self, params: Params) -> dict[str, np.ndarray]:

@@ -10,8 +10,8 @@ File layout::
      "state_dim": D, "action_dim": F, "angle_indices": [...], "policy_inputs": [...],
      "u_max": [F floats], "arrays": {...}, "metadata": {...}, "sha256": "<hex of the rest>"}
 
-plus ``"squash": "sat"`` for a gSat policy; without the key the squash is the sine (so sine
-policies are written exactly as before).
+plus ``"squash": "sat"`` for a gSat policy or ``"sin_clip"`` for a sine that holds its peak beyond
++-pi/2; without the key the squash is the sine (so sine policies are written exactly as before).
 
 Arrays: rbf: centres (N, Dp), beta (N, F), lengthscales (F, Dp); linear: weights (F, Dp), bias (F,).
 """
@@ -56,8 +56,12 @@ def _sat(u0: np.ndarray) -> np.ndarray:
     return (9.0 * np.sin(u0) + np.sin(3.0 * u0)) / 8.0
 
 
+def _sin_clip(u0: np.ndarray) -> np.ndarray:
+    return np.sin(np.clip(u0, -np.pi / 2, np.pi / 2))
+
+
 #: Unit saturations of the unsquashed output (the moment-matched twins are in hil.pilco.policy).
-SQUASHES: dict[str, Callable[[np.ndarray], np.ndarray]] = {"sin": np.sin, "sat": _sat}
+SQUASHES: dict[str, Callable[[np.ndarray], np.ndarray]] = {"sin": np.sin, "sat": _sat, "sin_clip": _sin_clip}
 
 
 def augment(x: np.ndarray, angle_indices: tuple[int, ...] | list[int]) -> np.ndarray:

@@ -1,7 +1,8 @@
 """Long-horizon moment propagation of the closed loop (state -> policy -> GP), with lax.scan.
 
 One step (PILCO's ``propagate``): the state x ~ N(m, S) is augmented to z = [x, sin x_a, cos x_a];
-the policy sees z[policy_inputs]; the squashed action joins z; the GP sees
+the policy sees z[policy_inputs] of a noisy measurement x + e, e ~ N(0, diag(obs_noise)) (MATLAB
+PILCO's "noisy state measurement"); the squashed action joins z; the GP sees
 [z[dynamics_inputs], u] and predicts the state difference; x' = x + delta with the cross-covariance.
 """
 
@@ -72,7 +73,8 @@ class RolloutSpec:
 
 
 class LoopArrays(NamedTuple):
-    """Array inputs of a rollout: u_max (F,), init mean (D,), init cov (D, D), cost target (Dz,), W (Dz, Dz)."""
+    """Array inputs of a rollout: u_max (F,), init mean (D,), init cov (D, D), cost target (Dz,), W (Dz, Dz),
+    state limits (D,) and their weight, and the variance of the policy's measurement noise (D,)."""
 
     u_max: Any
     init_mean: Any
@@ -82,6 +84,7 @@ class LoopArrays(NamedTuple):
     limit_low: Any
     limit_high: Any
     limit_weight: Any
+    obs_noise: Any
 
 
 OPEN_LIMIT = 1e9
@@ -103,15 +106,21 @@ def step_moments(
     m: Any,
     s: Any,
     weights: Any = None,
+    obs_noise: Any = None,
 ) -> tuple[Any, Any, Any, Any]:
     """One closed-loop step: returns next mean (D,), next cov (D, D), action mean (F,), action cov (F, F).
 
     ``weights``: the model's :func:`~hil.pilco.moments.variance_weights`, hoisted out of the time loop.
+    ``obs_noise``: (D,) variance of the noise on the state the policy sees (None: it sees x itself).
     """
     d = spec.state_dim
     pi = np.asarray(spec.policy_inputs)
     mz, sz = augment_moments(m, s, spec.angle_indices)
-    mu, su, cu = action_moments(policy, params, mz[pi], sz[np.ix_(pi, pi)], u_max)
+    # The policy acts on a measurement: high gains on a noisy input spread the action, and through
+    # the model the next state, so they cost what they cost in flight.
+    mzn, szn = (mz, sz) if obs_noise is None else augment_moments(m, s + jnp.diag(obs_noise), spec.angle_indices)
+    mu, su, cu = action_moments(policy, params, mzn[pi], szn[np.ix_(pi, pi)], u_max)
+    # cov(z, u) = cov(z, z_measured) S_measured^-1 cov(z_measured, u): the noise is independent of z.
     czu = sz[:, pi] @ cu
     my = jnp.concatenate([mz, mu])
     sy = jnp.block([[sz, czu], [czu.T, su]])
@@ -127,7 +136,7 @@ def _scan(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, 
 
     def body(carry: tuple[Any, Any], _: Any) -> tuple[tuple[Any, Any], Any]:
         m, s = carry
-        m2, s2, mu, su = step_moments(policy, spec, params, post, arr.u_max, m, s, weights)
+        m2, s2, mu, su = step_moments(policy, spec, params, post, arr.u_max, m, s, weights, arr.obs_noise)
         mz, sz = augment_moments(m2, s2, spec.angle_indices)
         c_mean, c_var = saturating_cost_moments(mz, sz, arr.cost_target, arr.cost_weights)
         p_out = limit_probability(m2, s2, arr.limit_low, arr.limit_high)

@@ -201,6 +201,24 @@ EXTRA_STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "
 """Navigation-state fields a [policy] extra_state may name (besides ``prev.<action>`` and ``lag.<action>``)."""
 
 
+def _read_channels(sec: _Section, actions: tuple[str, ...], allowed: tuple[str, ...]) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """``channels = {action = [input names]}``: the inputs each named action's gains may use."""
+    value = sec.raw("channels")
+    if not isinstance(value, dict) or not value:
+        raise sec.fail("channels", f"expected a table of action = [input names], got {value!r}")
+    out = []
+    for action, names in value.items():
+        if action not in actions:
+            raise sec.fail("channels", f"unknown action {action!r} (actions: {', '.join(actions)})")
+        if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+            raise sec.fail("channels", f"{action}: expected a non-empty list of input names, got {names!r}")
+        unknown = [n for n in names if n not in allowed]
+        if unknown:
+            raise sec.fail("channels", f"{action}: unknown input(s) {', '.join(map(repr, unknown))}")
+        out.append((action, tuple(names)))
+    return tuple(out)
+
+
 def _read_policy(sec: _Section, kind: str) -> PolicySpec:
     state = sec.names("state", STATE_NAMES[kind])
     actions = sec.names("actions", ACTION_NAMES)
@@ -216,6 +234,9 @@ def _read_policy(sec: _Section, kind: str) -> PolicySpec:
         extra_state=sec.names("extra_state", EXTRA_STATE_NAMES + memory) if sec.has("extra_state") else None,
         policy_inputs=sec.names("policy_inputs", state + EXTRA_STATE_NAMES + memory) if sec.has("policy_inputs") else None,
         action_lag_s=sec.num("action_lag_s", 1.0, positive=True),
+        bias_limit_rad=math.radians(sec.num("bias_limit_deg", 90.0, positive=True)),
+        policy_squash=sec.text("policy_squash", "sin", choices=("sin", "sat", "sin_clip")),
+        channels=_read_channels(sec, actions, state + EXTRA_STATE_NAMES + memory) if sec.has("channels") else None,
     )  # fmt: skip
     sec.close()
     fin_max = math.degrees(MAX_FIN_ANGLE_RAD)
@@ -226,6 +247,10 @@ def _read_policy(sec: _Section, kind: str) -> PolicySpec:
             raise sec.fail("action_max", f"propeller_rpm limits must lie in 0..{MAX_PROPELLER_RPM:g}")
         if name.endswith("_rad") and max(abs(lo), abs(hi)) > MAX_FIN_ANGLE_RAD + 1e-12:
             raise sec.fail("action_max", f"{name} limits exceed the protocol's {fin_max:g} deg")
+    if spec.channels is not None and spec.policy_kind != "linear":
+        raise sec.fail("channels", "channels restrict a linear policy's gains: they need policy_kind = \"linear\"")
+    if spec.bias_limit_rad > math.pi / 2 + 1e-12:
+        raise sec.fail("bias_limit_deg", f"must be <= 90 (the squash's peak), got {math.degrees(spec.bias_limit_rad):g}")
     if any(w < 0.0 for w in spec.cost_weights):
         raise sec.fail("cost_weights", "weights must be >= 0")
     return spec

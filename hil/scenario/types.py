@@ -5,6 +5,7 @@ Angles are held in radians (``_rad``); every other field names its unit.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -108,7 +109,11 @@ class PolicySpec:
     inducing points, the smoothing of logged features for training (s), the state added to the errors
     for the dynamics model (zero cost weight; None: ``hil.learning.spec.DEFAULT_EXTRA_STATE``), the
     part of that state the policy sees (None: all of it), the time constant of ``lag.<action>``
-    features (s), and the policy's form: ``rbf`` (PILCO's RBF network) or ``linear`` (a saturated linear state feedback)."""
+    features (s), the policy's form: ``rbf`` (PILCO's RBF network) or ``linear`` (a saturated linear
+    state feedback), the linear policy's largest bias as a phase of the sine squash (rad; pi/2: full
+    action, see :meth:`hil.pilco.policy.LinearPolicy.param_bounds`), the squash of the policy's
+    output (``hil.pilco.policy.SQUASH_MOMENTS``), and the linear policy's channels: per action, the
+    inputs it may use (None: all; an action not named uses all)."""
 
     state_names: tuple[str, ...]
     actions: tuple[str, ...]
@@ -123,6 +128,9 @@ class PolicySpec:
     extra_state: tuple[str, ...] | None = None
     policy_inputs: tuple[str, ...] | None = None
     action_lag_s: float = 1.0
+    bias_limit_rad: float = math.pi / 2
+    policy_squash: str = "sin"
+    channels: tuple[tuple[str, tuple[str, ...]], ...] | None = None
 
 
 @dataclass(frozen=True)

@@ -114,3 +114,33 @@ def test_in_the_field_the_operator_is_asked_first_and_a_no_arms_nothing(tmp_path
     doc = json.loads((run / "campaign.json").read_text())
     assert doc["episodes"] == [] and doc["pid"] is None and not (run / "tests").exists()
     assert doc["settings"]["policy_seconds"] == 40.0, "in the field the wait between dives is capped"
+
+
+def test_a_training_that_fails_numerically_explores_instead_and_the_next_starts_from_the_last_good_one(
+        tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import hil.learning.campaign as campaign_module
+    from hil.pilco.errors import NonFiniteError
+
+    scenario = _short_waypoint(tmp_path)
+    run = tmp_path / "run"
+    _campaign(scenario, run, 2)  # random, then policy 1
+    real = campaign_module.train_policy
+    calls = []
+
+    def failing_once(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(kwargs.get("previous_params") is not None)
+        if len(calls) == 1:
+            raise NonFiniteError("expected return is not finite (injected)")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(campaign_module, "train_policy", failing_once)
+    out = _campaign(scenario, run, 4)
+    assert "training failed numerically" in out
+    summary = json.loads((run / "summary.json").read_text())
+    assert [e["controller"] for e in summary["episodes"]] == ["random", "policy", "random", "policy"]
+    trainings = json.loads((run / "campaign.json").read_text())["trainings"]
+    assert trainings[1]["refused"] and "injected" in trainings[1]["failed"] and trainings[1]["policy"] is None
+    assert json.loads((run / "reports" / "train-002.json").read_text())["failed"] == trainings[1]["failed"]
+    assert not (run / "policies" / "params-002.npz").exists()
+    assert trainings[2]["warm_start_from"] == 1 and calls == [True, True], "the third starts from policy 1's files"
+    assert summary["episodes"][3]["policy_hash"] == trainings[2]["policy_hash"]

@@ -19,7 +19,7 @@ from importlib import resources
 from hil.control.factory import make_controller
 from hil.learning.controllers import ExploreController
 
-from hil.learning.dataset import episode_data, run_dataset, smooth_features, transitions
+from hil.learning.dataset import episode_data, measurement_noise, run_dataset, smooth_features, transitions
 from hil.learning.runstate import RunDirError, RunState, warm_start_iteration
 from hil.learning.spec import LearningSpecError, learning_spec, saturating_cost
 from hil.learning.train import BreachLimit, breach_probability, initial_distribution
@@ -135,7 +135,8 @@ def test_scenario_extra_state_and_a_bad_name(tmp_path: Path) -> None:
     good = tmp_path / "z.toml"
     shipped = 'extra_state = ["q", "r", "lag.propeller_rpm", "z"]'
     assert shipped in text
-    good.write_text(text.replace(shipped, 'extra_state = ["q", "z"]').replace("policy_inputs =", "# policy_inputs ="))
+    good.write_text(text.replace(shipped, 'extra_state = ["q", "z"]').replace("policy_inputs =", "# policy_inputs =")
+                    .replace("channels =", "# channels ="))
     sc = load_scenario(str(good))
     assert learning_spec(sc, load_envelope()).state_names == ("e_psi", "e_theta", "e_u", "q", "z")
     bad = tmp_path / "bad.toml"
@@ -165,6 +166,44 @@ def test_smoothing_removes_noise_but_keeps_the_motion_and_the_commands(spec) -> 
     assert np.all(np.abs(out[ok, 0]) <= np.pi), "angle errors stay wrapped"
     off = smooth_features(noisy, dataclasses.replace(spec, smoothing_s=0.0))
     assert np.array_equal(off, noisy, equal_nan=True)
+
+
+def test_channels_mask_the_policy_inputs_by_action(tmp_path: Path) -> None:
+    text = (resources.files("hil") / "scenarios" / "waypoint.toml").read_text()
+    shipped = next(line for line in text.splitlines() if line.startswith("channels ="))
+    sc = load_scenario("waypoint")
+    spec = learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
+    inputs = [spec.state_names[i] for i in spec.policy_inputs]
+    mask = dict(zip(spec.actions.names, spec.policy_mask))
+    assert [n for n, m in zip(inputs, mask["elevator_rad"]) if m] == ["e_theta", "q"]
+    assert [n for n, m in zip(inputs, mask["rudder_rad"]) if m] == ["e_psi", "r"]
+    assert [n for n, m in zip(inputs, mask["propeller_rpm"]) if m] == ["e_u", "lag.propeller_rpm"]
+    path = tmp_path / "chan.toml"
+    path.write_text(text.replace(shipped, 'channels = { rudder_rad = ["e_psi", "r"] }'))
+    sc = load_scenario(path)
+    spec = learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
+    mask = dict(zip(spec.actions.names, spec.policy_mask))
+    assert all(mask["propeller_rpm"]) and all(mask["elevator_rad"]), "an action not named keeps every input"
+    path.write_text(text.replace(shipped, 'channels = { rudder_rad = ["z"] }'))
+    sc = load_scenario(path)  # z is a valid name, but the waypoint policy does not see it
+    with pytest.raises(LearningSpecError, match="not among the policy's inputs"):
+        learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
+    assert learning_spec(sc, load_envelope(), extra_state=("q", "r")).policy_mask is None, "an override sets them aside"
+
+
+def test_measurement_noise_is_what_smoothing_removed_pooled_by_ticks(explore_log: Path, spec) -> None:  # type: ignore[no-untyped-def]
+    smoothed, raw = episode_data(explore_log, spec), episode_data(explore_log, spec, smooth=False)
+    i_rpm = spec.state_names.index("prev.propeller_rpm")
+    var = smoothed.residual_var
+    assert var[i_rpm] == 0.0, "an exact command carries no measurement noise"
+    measured = [i for i in range(spec.state_dim) if i != i_rpm]
+    assert np.all(var[measured] > 0) and np.all(var[measured] < raw.states[:, measured].var(axis=0))
+    diff = raw.states - smoothed.states
+    assert var[measured] == pytest.approx(np.nanmean(diff[:, measured] ** 2, axis=0))
+    assert np.all(raw.residual_var == 0.0) and measurement_noise([]) is None
+    # pooled by ticks: a 3x longer episode with 4x the variance
+    long = dataclasses.replace(smoothed, states=np.zeros((3 * len(smoothed.states), spec.state_dim)), residual_var=4 * var)
+    np.testing.assert_allclose(measurement_noise([smoothed, long]), (var + 3 * 4 * var) / 4)
 
 
 def wrap_pi(a):  # type: ignore[no-untyped-def]

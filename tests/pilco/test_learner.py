@@ -108,9 +108,9 @@ def test_continue_from_a_saved_policy(tmp_path: Path) -> None:
     np.testing.assert_allclose(second.numpy_policy()(x), first.numpy_policy()(x), rtol=1e-8)
 
 
-def test_linear_policy_gains_stay_within_their_input_scaled_bounds() -> None:
-    """With a tight gain limit the optimiser must stop at the box; without one it goes beyond it."""
-    env, rng = PointMass(4), np.random.default_rng(5)
+def _two_random_episodes(env_seed: int, action_seed: int) -> Dataset:
+    """Two 15-step point-mass episodes under uniform random forces."""
+    env, rng = PointMass(env_seed), np.random.default_rng(action_seed)
     ds = Dataset(2, 1)
     for _ in range(2):
         x = env.reset()
@@ -119,6 +119,12 @@ def test_linear_policy_gains_stay_within_their_input_scaled_bounds() -> None:
             x_next = env.step(u)
             ds.add_transitions(x[None], u[None], x_next[None])
             x = x_next
+    return ds
+
+
+def test_linear_policy_gains_stay_within_their_input_scaled_bounds() -> None:
+    """With a tight gain limit the optimiser must stop at the box; without one it goes beyond it."""
+    ds = _two_random_episodes(4, 5)
     scale = ds.states.std(axis=0)
     results = {}
     for limit in (0.05, None):
@@ -128,6 +134,58 @@ def test_linear_policy_gains_stay_within_their_input_scaled_bounds() -> None:
         results[limit] = np.abs(learner.params["weights"][0]) * scale
     assert np.all(results[0.05] <= 0.05 + 1e-9)
     assert np.max(results[None]) > 0.05, "the unbounded optimum lies outside the tight box"
+
+
+def test_noisy_inputs_bound_their_linear_gains() -> None:
+    """With a measured noise on the position and a noise gain limit, the position gain stops where the
+    noise alone would move the pre-squash output by that limit; the velocity gain keeps its data bound."""
+    ds = _two_random_episodes(8, 9)
+    noise_sd = np.array([0.5, 0.0])
+    cfg = _config(obs_noise=noise_sd**2, noise_gain_limit=0.1, linear_gain_limit=1.5)
+    learner = PilcoLearner(cfg, dataset=ds)
+    low, high = learner._bounds()
+    w_high = learner.policy.unflatten(high)["weights"][0]
+    assert w_high[0] == pytest.approx(0.1 / 0.5)
+    assert w_high[1] == pytest.approx(1.5 / ds.states[:, 1].std())
+    learner.fit_model()
+    learner.improve_policy()
+    assert abs(learner.params["weights"][0, 0]) * 0.5 <= 0.1 + 1e-12
+    unbounded = PilcoLearner(replace(cfg, noise_gain_limit=None), dataset=ds)
+    assert unbounded.policy.unflatten(unbounded._bounds()[1])["weights"][0, 0] > 1.0
+
+
+def test_a_masked_gain_stays_zero_and_the_others_learn() -> None:
+    """The point mass needs its position gain; with only the velocity gain allowed the position gain
+    stays exactly zero through initialisation, restarts and optimisation, and a bad mask is refused."""
+    ds = _two_random_episodes(10, 11)
+    learner = PilcoLearner(_config(linear_mask=np.array([[False, True]]), policy_restarts=2), dataset=ds)
+    learner.params = {"weights": np.array([[0.7, 0.2]]), "bias": np.array([0.0])}  # e.g. a warm start
+    learner.fit_model()
+    learner.improve_policy()
+    assert learner.params["weights"][0, 0] == 0.0 and learner.params["weights"][0, 1] != 0.2
+    free = PilcoLearner(_config(), dataset=ds)
+    free.fit_model()
+    free.improve_policy()
+    assert abs(free.params["weights"][0, 0]) > 0.05, "unmasked, the position gain is used"
+    with pytest.raises(ConfigError, match="linear_mask"):
+        PilcoLearner(_config(linear_mask=np.ones((2, 2), bool)))
+
+
+def test_linear_policy_bias_stays_within_its_limit() -> None:
+    """The point mass's target needs a pushing bias: with a small bias limit the optimiser stops at it,
+    restart draws stay inside it, and a limit beyond the squash's peak is refused."""
+    ds = _two_random_episodes(6, 7)
+    biases = {}
+    for limit in (0.05, np.pi / 2):
+        learner = PilcoLearner(_config(linear_bias_limit=limit, policy_restarts=3), dataset=ds)
+        learner.fit_model()
+        assert all(abs(learner._draw_params(restart=True)["bias"][0]) <= limit for _ in range(20))
+        learner.improve_policy()
+        biases[limit] = abs(float(learner.params["bias"][0]))
+    assert biases[0.05] <= 0.05 + 1e-12
+    assert biases[np.pi / 2] > 0.05, "the unbounded optimum lies outside the tight limit"
+    with pytest.raises(ConfigError, match="bias_limit"):
+        learner.policy.param_bounds(np.ones(2), 1.5, bias_limit=2.0)
 
 
 def test_sat_squash_policy_and_mismatched_squash(tmp_path: Path) -> None:

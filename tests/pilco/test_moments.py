@@ -8,6 +8,7 @@ import pytest
 from hil.pilco._jax import jax, jnp
 from hil.pilco.moments import (
     augment_moments,
+    clipped_sin_moments,
     gp_moments_jit,
     sat_moments,
     sin_moments,
@@ -46,7 +47,8 @@ def test_gp_moments_at_deterministic_input_equal_prediction(toy_posterior) -> No
 
 @pytest.mark.parametrize(
     ("moments", "squash", "name"),
-    [(squash_moments, lambda x: np.sin(x), "gSin"), (sat_moments, lambda x: (9 * np.sin(x) + np.sin(3 * x)) / 8, "gSat")],
+    [(squash_moments, lambda x: np.sin(x), "gSin"), (sat_moments, lambda x: (9 * np.sin(x) + np.sin(3 * x)) / 8, "gSat"),
+     (clipped_sin_moments, lambda x: np.sin(np.clip(x, -np.pi / 2, np.pi / 2)), "clipped sine")],
 )
 def test_squash_moments_match_monte_carlo(moments, squash, name) -> None:  # type: ignore[no-untyped-def]
     rng = np.random.default_rng(1)
@@ -94,3 +96,20 @@ def test_sin_moments_with_repeated_index_and_phase() -> None:
     )
     x = rng.multivariate_normal(m, s, size=N_MC)
     check_moments_mc(x, m, amp * np.sin(x[:, idx] + phase), mean, cov, c, s, "sin")
+
+
+def test_clipped_sine_holds_its_peak_where_the_sine_turns_back() -> None:
+    """Far past +pi/2 the sine's mean falls back towards 0 while the clipped one stays at full action;
+    near zero, with a small spread, the two agree; a zero spread is exact, not NaN."""
+    u_max = jnp.ones(2)
+    s = jnp.diag(jnp.array([0.05, 0.05]) ** 2)
+    far = jnp.array([2.8, -2.8])
+    clip_far, sine_far = clipped_sin_moments(far, s, u_max)[0], squash_moments(far, s, u_max)[0]
+    np.testing.assert_allclose(clip_far, [1.0, -1.0], atol=1e-9)
+    assert np.all(np.abs(np.asarray(sine_far)) < 0.4)
+    near = jnp.array([0.3, -0.2])
+    for a, b in zip(clipped_sin_moments(near, s, u_max), squash_moments(near, s, u_max)):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-9)
+    mean, cov, c = clipped_sin_moments(near, jnp.zeros((2, 2)), u_max)
+    np.testing.assert_allclose(mean, np.sin([0.3, -0.2]), rtol=1e-9)
+    assert np.all(np.isfinite(np.asarray(cov))) and np.all(np.isfinite(np.asarray(c)))

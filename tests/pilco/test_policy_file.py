@@ -75,6 +75,23 @@ def test_sat_squash_round_trip_and_sine_files_unchanged(tmp_path: Path) -> None:
         NumpyPolicy(**{**sine.__dict__, "squash": "tanh"})
 
 
+def test_clipped_sine_holds_full_action_beyond_the_peak(tmp_path: Path) -> None:
+    """Past +-pi/2 the sine turns back (a larger error would get less action, then the opposite one);
+    the clipped sine holds the full action there and is the sine inside."""
+    lin = NumpyPolicy("linear", 1, 1, (), (0,), np.array([2.0]), {"weights": np.array([[1.0]]), "bias": np.array([0.0])})
+    clip = NumpyPolicy(**{**lin.__dict__, "squash": "sin_clip"})
+    save_policy(tmp_path / "c.json", clip)
+    back = load_policy(tmp_path / "c.json")
+    assert back.squash == "sin_clip"
+    x = np.array([[-4.0], [-2.0], [-0.7], [0.0], [1.2], [np.pi / 2], [2.5], [4.0]])
+    u = back(x)[:, 0]
+    np.testing.assert_array_equal(u[[0, 1]], -2.0)
+    np.testing.assert_array_equal(u[[5, 6, 7]], 2.0)
+    np.testing.assert_allclose(u[[2, 3, 4]], 2.0 * np.sin(x[[2, 3, 4], 0]), rtol=1e-15)
+    assert np.all(np.diff(u) >= 0), "monotonic in the pre-squash output"
+    assert lin(np.array([4.0]))[0] < 0 < u[-1], "the plain sine flips sign at 4 rad; the clipped one does not"
+
+
 def test_importing_the_evaluator_does_not_import_jax(tmp_path: Path) -> None:
     save_policy(tmp_path / "p.json", _rbf_policy())
     code = (

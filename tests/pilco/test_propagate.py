@@ -169,3 +169,33 @@ def test_state_limit_penalty_is_the_tail_mass_and_steers_the_optimiser() -> None
     assert p_held < p_free, (p_held, p_free)
     with pytest.raises(ConfigError, match="state limit"):
         loop_arrays(*args, state_limits=((5, 0.0, 1.0),), limit_weight=1.0)
+
+
+def test_the_policy_acts_on_a_noisy_measurement() -> None:
+    """With measurement noise the first action's moments are those of the policy at x0 + e (Monte
+    Carlo, exact for a linear policy on a known state); the noise enters the action, never the state
+    itself, and a negative or NaN variance is refused."""
+    from hil.pilco.policy import LinearPolicy
+
+    spec = RolloutSpec(state_dim=2, action_dim=1, horizon=3)
+    policy = LinearPolicy(input_dim=2, action_dim=1)
+    params = {"weights": np.array([[2.0, -3.0]]), "bias": np.array([0.3])}
+    rng = np.random.default_rng(40)
+    x = rng.standard_normal((25, 2))
+    u = rng.uniform(-1.5, 1.5, (25, 1))
+    hyp = GPHyperparameters(np.full((2, 3), 1.5), np.array([0.1, 0.1]), np.array([1e-4, 1e-4]))
+    post = full_posterior(hyp, np.hstack([x, u]), np.c_[0.1 * x[:, 0] + 0.2 * u[:, 0], -0.1 * u[:, 0]])
+    x0, noise = np.array([0.2, 0.1]), np.array([0.1**2, 0.05**2])
+    args = (spec, U_MAX, x0, 1e-12 * np.eye(2), np.zeros(2), np.eye(2))
+    clean = predict_trajectory(policy, params, post, spec, loop_arrays(*args))
+    noisy = predict_trajectory(policy, params, post, spec, loop_arrays(*args, obs_noise=noise))
+    e = rng.standard_normal((400_000, 2)) * np.sqrt(noise)
+    a = U_MAX[0] * np.sin((x0 + e) @ params["weights"][0] + params["bias"][0])
+    assert noisy["action_mean"][0, 0] == pytest.approx(a.mean(), abs=3e-3)
+    assert noisy["action_cov"][0, 0, 0] == pytest.approx(a.var(), rel=1e-2)
+    assert clean["action_cov"][0, 0, 0] < 1e-9 < 0.1 * noisy["action_cov"][0, 0, 0]
+    # the state itself is not measured: its first spread comes only from the model and the action
+    assert noisy["state_cov"][0, 0, 0] > clean["state_cov"][0, 0, 0]
+    for bad in (np.array([-1.0, 0.0]), np.array([np.nan, 0.0]), np.zeros(3)):
+        with pytest.raises(ConfigError, match="obs_noise"):
+            loop_arrays(*args, obs_noise=bad)
