@@ -18,9 +18,19 @@ import numpy as np
 from hil.control.base import Controller
 from hil.control.factory import make_controller
 from hil.episode.states import EpisodeResult
-from hil.learning.controllers import ExploreController, PerturbedPolicyController, PolicyController
+from hil.learning.controllers import (
+    ExploreController,
+    PerturbedPolicyController,
+    PolicyController,
+)
 from hil.learning.dataset import episode_data, measurement_noise, run_dataset
-from hil.learning.runstate import RunState, best_flown, dumps, training_of, warm_start_iteration
+from hil.learning.runstate import (
+    RunState,
+    best_flown,
+    dumps,
+    training_of,
+    warm_start_iteration,
+)
 from hil.learning.spec import LearningSpec, saturating_cost
 from hil.learning.train import (
     LIMIT_PENALTY,

@@ -15,9 +15,10 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from hil.learning.spec import LearningSpec
+from hil.pilco.config import PilcoConfig
 from hil.pilco.dataset import Dataset
 from hil.pilco.gp import GPFitConfig, GPHyperparameters, GPModel, fit_gp, full_posterior
-from hil.pilco.learner import PilcoConfig, PilcoLearner
+from hil.pilco.learner import PilcoLearner
 from hil.pilco.posterior import predict_np
 
 HELD_OUT_FRACTION = 0.1

@@ -53,7 +53,7 @@ _EXPORTS = {
     "predict_trajectory": "optimise",
     "loop_arrays": "optimise",
     "PolicyOptResult": "optimise",
-    "PilcoConfig": "learner",
+    "PilcoConfig": "config",
     "PilcoLearner": "learner",
     "Environment": "learner",
     "run_pilco": "learner",

@@ -20,17 +20,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
 from hil.pilco._jax import jnp
-from hil.pilco.cost import SaturatingCost
+from hil.pilco.config import PilcoConfig
 from hil.pilco.dataset import Dataset
 from hil.pilco.errors import ConfigError
-from hil.pilco.gp import GPFitConfig, GPModel, fit_gp
+from hil.pilco.gp import GPModel, fit_gp
 from hil.pilco.kernels import se_ard
 from hil.pilco.linalg import JITTER
 from hil.pilco.moments import augment_moments
@@ -44,7 +44,7 @@ from hil.pilco.optimise import (
 from hil.pilco.policy import LinearPolicy, Params, RBFPolicy
 from hil.pilco.policy_file import NumpyPolicy, augment, save_policy
 from hil.pilco.posterior import GPPosterior, bucket_size, pad_posterior
-from hil.pilco.propagate import LoopArrays, RolloutSpec
+from hil.pilco.propagate import LoopArrays
 
 
 class Environment(Protocol):
@@ -57,91 +57,6 @@ class Environment(Protocol):
     def step(self, action: np.ndarray) -> np.ndarray:
         """Apply action (F,) for one time step; return the next state (D,)."""
         ...
-
-
-@dataclass
-class PilcoConfig:
-    """Problem and learner settings.
-
-    Attributes:
-        state_dim, action_dim: D, F.  horizon: H steps.  dt: step length in s (recorded only).
-        u_max: (F,) actuator limits (actions in [-u_max, u_max]).
-        init_mean (D,), init_cov (D, D): initial-state distribution.
-        cost_target: (D,) target state; cost_weights: (Dz, Dz) W in z = [x, sin x_a, cos x_a].
-        angle_indices, policy_inputs, dynamics_inputs, discount: see :class:`RolloutSpec`.
-        policy_kind: "rbf" or "linear"; n_centres: RBF centres.
-        policy_squash: saturation of the policy output, "sin" (``u_max sin u0``) or "sat" (MATLAB
-            PILCO's gSat ``u_max (9 sin u0 + sin 3 u0) / 8``: full force over a wider band of u0).
-        gp: GP fit settings (restarts, noise floor, curbs, sparse threshold, inducing points).
-        policy_maxiter: L-BFGS-B iterations per improvement; policy_time_budget: optional wall-clock
-            cap (s) on one improvement.
-        state_limits, limit_weight: (index, low, high) boxes on the state; the predicted probability
-            of leaving them, times ``limit_weight``, is added to each step's expected cost (0: off).
-        linear_gain_limit: for the linear policy, bound each gain so that one std of its input (in
-            the dataset) moves the pre-squash output at most this much, rad (None: unbounded).
-        linear_bias_limit: with those bounds, the linear policy's bias is bounded by this, rad
-            (pi / 2: up to the squash's peak; see :meth:`LinearPolicy.param_bounds`).
-        policy_restarts: before each improvement, this many random parameter draws are scored by
-            their expected return beside the current parameters, and the optimiser starts from the
-            best (a cheap escape from the local optimum a warm start sits in; 0: off).
-        obs_noise: (D,) variance of the measurement noise on the state the policy acts on, for the
-            rollout's policy step (None: the policy sees the state itself). A model trained on
-            smoothed data never sees this noise; without it, gains on noisy inputs look free.
-        noise_gain_limit: with ``obs_noise`` and ``linear_gain_limit``, also bound each linear gain so
-            that one std of its input's noise moves the pre-squash output at most this much, rad (None:
-            off). Even with the noise in the rollouts, fins swinging on noise cost the model little
-            (the GP's mean is smooth in the action), and in flight they cost speed.
-        linear_mask: (F, Dp) booleans, the linear policy's gains allowed to be non-zero (None: all),
-            e.g. one control channel per action, as an autopilot's loops are.
-        pad_step: support points are padded to a multiple of this (one compile per bucket).
-    """
-
-    state_dim: int
-    action_dim: int
-    horizon: int
-    u_max: Any
-    init_mean: Any
-    init_cov: Any
-    cost_target: Any
-    cost_weights: Any
-    angle_indices: tuple[int, ...] = ()
-    policy_inputs: tuple[int, ...] | None = None
-    dynamics_inputs: tuple[int, ...] | None = None
-    discount: float = 1.0
-    dt: float | None = None
-    policy_kind: str = "rbf"
-    n_centres: int = 10
-    policy_lengthscales: Any = None
-    policy_squash: str = "sin"
-    gp: GPFitConfig = field(default_factory=GPFitConfig)
-    policy_maxiter: int = 100
-    policy_time_budget: float | None = None
-    state_limits: tuple[tuple[int, float, float], ...] = ()
-    limit_weight: float = 0.0
-    linear_gain_limit: float | None = 1.5
-    linear_bias_limit: float = float(np.pi / 2)
-    policy_restarts: int = 0
-    obs_noise: Any = None
-    noise_gain_limit: float | None = None
-    linear_mask: Any = None
-    pad_step: int = 64
-    seed: int = 0
-
-    def spec(self) -> RolloutSpec:
-        """The static rollout description."""
-        return RolloutSpec(
-            self.state_dim,
-            self.action_dim,
-            self.horizon,
-            tuple(self.angle_indices),
-            self.policy_inputs,
-            self.dynamics_inputs,
-            self.discount,
-        )
-
-    def cost(self) -> SaturatingCost:
-        """The saturating cost in z-space (target state augmented)."""
-        return SaturatingCost(augment(np.asarray(self.cost_target, float), self.angle_indices), self.cost_weights)
 
 
 @dataclass

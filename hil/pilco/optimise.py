@@ -15,7 +15,13 @@ from hil.pilco.errors import ConfigError
 from hil.pilco.linalg import check_finite, check_pd_np
 from hil.pilco.policy import Params, Policy
 from hil.pilco.posterior import GPPosterior
-from hil.pilco.propagate import OPEN_LIMIT, LoopArrays, RolloutSpec, expected_return, trajectory
+from hil.pilco.propagate import (
+    OPEN_LIMIT,
+    LoopArrays,
+    RolloutSpec,
+    expected_return,
+    trajectory,
+)
 
 
 def _flat_return(flat: Any, post: GPPosterior, arr: LoopArrays, *, policy: Policy, spec: RolloutSpec) -> Any:

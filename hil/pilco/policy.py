@@ -17,7 +17,13 @@ from hil.pilco._jax import jax, jnp
 from hil.pilco.errors import ConfigError
 from hil.pilco.kernels import se_ard
 from hil.pilco.linalg import cho_solve, cholesky
-from hil.pilco.moments import Moments, clipped_sin_moments, gp_moments, sat_moments, squash_moments
+from hil.pilco.moments import (
+    Moments,
+    clipped_sin_moments,
+    gp_moments,
+    sat_moments,
+    squash_moments,
+)
 from hil.pilco.posterior import GPPosterior
 
 Params = dict[str, Any]

@@ -11,7 +11,12 @@ from typing import Any
 
 import pytest
 
-from hil.scenario import ScenarioError, list_scenarios, load_scenario, scenario_from_dict
+from hil.scenario import (
+    ScenarioError,
+    list_scenarios,
+    load_scenario,
+    scenario_from_dict,
+)
 
 
 def shipped(name: str) -> str:

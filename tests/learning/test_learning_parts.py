@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -12,20 +14,22 @@ from click.testing import CliRunner
 
 from hil.cli import main
 from hil.commands.compose import make_link
-from hil.episode.session import run_dive
-import dataclasses
-from importlib import resources
-
 from hil.control.factory import make_controller
+from hil.episode.session import run_dive
 from hil.learning.controllers import ExploreController
-
-from hil.learning.dataset import episode_data, measurement_noise, run_dataset, smooth_features, transitions
+from hil.learning.dataset import (
+    episode_data,
+    measurement_noise,
+    run_dataset,
+    smooth_features,
+    transitions,
+)
 from hil.learning.runstate import RunDirError, RunState, warm_start_iteration
 from hil.learning.spec import LearningSpecError, learning_spec, saturating_cost
 from hil.learning.train import BreachLimit, breach_probability, initial_distribution
+from hil.logs import read_episode
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import load_envelope, tightened_by
-from hil.logs import read_episode
 from hil.scenario import ScenarioError, load_scenario
 
 
