@@ -33,7 +33,8 @@ class PilcoConfig:
             of leaving them, times ``limit_weight``, is added to each step's expected cost (0: off).
         linear_gain_limit: for the linear policy, bound each gain so that one std of its input (in
             the dataset) moves the pre-squash output at most this much, rad (None: unbounded).
-        linear_bias_limit: with those bounds, the linear policy's bias is bounded by this, rad
+        linear_bias_limit: with those bounds, the linear policy's bias is bounded by this, rad, one
+            number or one per action (0: no bias, e.g. for a symmetric vehicle's rudder)
             (pi / 2: up to the squash's peak; see :meth:`LinearPolicy.param_bounds`).
         policy_restarts: before each improvement, this many random parameter draws are scored by
             their expected return beside the current parameters, and the optimiser starts from the
@@ -73,7 +74,7 @@ class PilcoConfig:
     state_limits: tuple[tuple[int, float, float], ...] = ()
     limit_weight: float = 0.0
     linear_gain_limit: float | None = 1.5
-    linear_bias_limit: float = float(np.pi / 2)
+    linear_bias_limit: Any = float(np.pi / 2)
     policy_restarts: int = 0
     obs_noise: Any = None
     noise_gain_limit: float | None = None

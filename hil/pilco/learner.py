@@ -210,8 +210,8 @@ class PilcoLearner:
         params = self._masked(self.policy.init_params(self.rng, *self._init_inputs, **kw))
         if restart and isinstance(self.policy, LinearPolicy):
             # A linear policy starts at zero bias, i.e. mid-range actions: a restart needs other operating points too.
-            b = self.config.linear_bias_limit
-            params["bias"] = self.rng.uniform(-b, b, size=params["bias"].shape)
+            b = np.broadcast_to(np.asarray(self.config.linear_bias_limit, float), params["bias"].shape)
+            params["bias"] = self.rng.uniform(-b, b)
         return params
 
     def _masked(self, params: Params) -> Params:

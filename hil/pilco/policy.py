@@ -150,9 +150,10 @@ class LinearPolicy(_FlatParams):
         return w @ m + params["bias"], w @ s @ w.T, w.T
 
     def param_bounds(
-        self, input_scale: np.ndarray, gain_limit: float, bias_limit: float = np.pi / 2
+        self, input_scale: np.ndarray, gain_limit: float, bias_limit: Any = np.pi / 2
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Flat (low, high) bounds: ``|W_fj| <= gain_limit / input_scale_j``, ``|b_f| <= bias_limit`` (rad).
+        """Flat (low, high) bounds: ``|W_fj| <= gain_limit / input_scale_j``, ``|b_f| <= bias_limit_f`` (rad;
+        one number or one per action; 0: no bias).
 
         The sine squash is monotonic only on [-pi/2, pi/2]: unbounded, the optimiser finds gains whose
         pre-squash swings over several periods, a policy that fits the model's few trajectories and
@@ -164,9 +165,10 @@ class LinearPolicy(_FlatParams):
         """
         scale = np.maximum(np.asarray(input_scale, float), 1e-9)
         w = np.broadcast_to(gain_limit / scale, (self.action_dim, self.input_dim))
-        if not 0.0 < bias_limit <= np.pi / 2:
-            raise ConfigError(f"bias_limit must lie in (0, pi/2] rad, got {bias_limit}")
-        high = self.flatten({"weights": w, "bias": np.full(self.action_dim, bias_limit)})
+        b = np.asarray(bias_limit, float)
+        if b.shape not in ((), (self.action_dim,)) or not np.all((b >= 0.0) & (b <= np.pi / 2)):
+            raise ConfigError(f"bias_limit must be one or {self.action_dim} numbers in [0, pi/2] rad, got {bias_limit}")
+        high = self.flatten({"weights": w, "bias": np.broadcast_to(b, (self.action_dim,))})
         return -high, high
 
     def export(self, params: Params) -> dict[str, np.ndarray]:

@@ -201,6 +201,17 @@ EXTRA_STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "
 """Navigation-state fields a [policy] extra_state may name (besides ``prev.<action>`` and ``lag.<action>``)."""
 
 
+def _read_bias_limit(sec: _Section, n_actions: int) -> tuple[float, ...]:
+    """``bias_limit_deg``: one phase for every action or one per action, 0..90 deg, as rad."""
+    value = sec.raw("bias_limit_deg")
+    values = value if isinstance(value, list) else [value]
+    if len(values) not in (1, n_actions) or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        raise sec.fail("bias_limit_deg", f"expected a number or {n_actions} numbers, got {value!r}")
+    if not all(0.0 <= v <= 90.0 for v in values):
+        raise sec.fail("bias_limit_deg", f"each must lie in 0..90 (the squash's peak), got {value!r}")
+    return tuple(math.radians(float(v)) for v in values) * (n_actions if len(values) == 1 else 1)
+
+
 def _read_channels(sec: _Section, actions: tuple[str, ...], allowed: tuple[str, ...]) -> tuple[tuple[str, tuple[str, ...]], ...]:
     """``channels = {action = [input names]}``: the inputs each named action's gains may use."""
     value = sec.raw("channels")
@@ -234,7 +245,7 @@ def _read_policy(sec: _Section, kind: str) -> PolicySpec:
         extra_state=sec.names("extra_state", EXTRA_STATE_NAMES + memory) if sec.has("extra_state") else None,
         policy_inputs=sec.names("policy_inputs", state + EXTRA_STATE_NAMES + memory) if sec.has("policy_inputs") else None,
         action_lag_s=sec.num("action_lag_s", 1.0, positive=True),
-        bias_limit_rad=math.radians(sec.num("bias_limit_deg", 90.0, positive=True)),
+        bias_limit_rad=_read_bias_limit(sec, len(actions)) if sec.has("bias_limit_deg") else None,
         policy_squash=sec.text("policy_squash", "sin", choices=("sin", "sat", "sin_clip")),
         channels=_read_channels(sec, actions, state + EXTRA_STATE_NAMES + memory) if sec.has("channels") else None,
     )  # fmt: skip
@@ -249,8 +260,6 @@ def _read_policy(sec: _Section, kind: str) -> PolicySpec:
             raise sec.fail("action_max", f"{name} limits exceed the protocol's {fin_max:g} deg")
     if spec.channels is not None and spec.policy_kind != "linear":
         raise sec.fail("channels", "channels restrict a linear policy's gains: they need policy_kind = \"linear\"")
-    if spec.bias_limit_rad > math.pi / 2 + 1e-12:
-        raise sec.fail("bias_limit_deg", f"must be <= 90 (the squash's peak), got {math.degrees(spec.bias_limit_rad):g}")
     if any(w < 0.0 for w in spec.cost_weights):
         raise sec.fail("cost_weights", "weights must be >= 0")
     return spec

@@ -110,8 +110,8 @@ class PolicySpec:
     for the dynamics model (zero cost weight; None: ``hil.learning.spec.DEFAULT_EXTRA_STATE``), the
     part of that state the policy sees (None: all of it), the time constant of ``lag.<action>``
     features (s), the policy's form: ``rbf`` (PILCO's RBF network) or ``linear`` (a saturated linear
-    state feedback), the linear policy's largest bias as a phase of the sine squash (rad; pi/2: full
-    action, see :meth:`hil.pilco.policy.LinearPolicy.param_bounds`), the squash of the policy's
+    state feedback), the linear policy's largest bias per action as a phase of the sine squash (rad;
+    pi/2: full action, 0: none; None: pi/2 for all; see :meth:`hil.pilco.policy.LinearPolicy.param_bounds`), the squash of the policy's
     output (``hil.pilco.policy.SQUASH_MOMENTS``), and the linear policy's channels: per action, the
     inputs it may use (None: all; an action not named uses all)."""
 
@@ -128,7 +128,7 @@ class PolicySpec:
     extra_state: tuple[str, ...] | None = None
     policy_inputs: tuple[str, ...] | None = None
     action_lag_s: float = 1.0
-    bias_limit_rad: float = math.pi / 2
+    bias_limit_rad: tuple[float, ...] | None = None
     policy_squash: str = "sin"
     channels: tuple[tuple[str, tuple[str, ...]], ...] | None = None
 

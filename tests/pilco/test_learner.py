@@ -186,6 +186,12 @@ def test_linear_policy_bias_stays_within_its_limit() -> None:
     assert biases[np.pi / 2] > 0.05, "the unbounded optimum lies outside the tight limit"
     with pytest.raises(ConfigError, match="bias_limit"):
         learner.policy.param_bounds(np.ones(2), 1.5, bias_limit=2.0)
+    with pytest.raises(ConfigError, match="bias_limit"):
+        learner.policy.param_bounds(np.ones(2), 1.5, bias_limit=[0.1, 0.2])  # one action, two limits
+    none = PilcoLearner(_config(linear_bias_limit=[0.0]), dataset=ds)
+    none.fit_model()
+    none.improve_policy()
+    assert none.params["bias"][0] == 0.0, "a zero limit (per action) allows no bias"
 
 
 def test_sat_squash_policy_and_mismatched_squash(tmp_path: Path) -> None:
