@@ -90,7 +90,7 @@ of 40-48) but passed no test; with a start-heading spread as well, seed 0 passed
 NOISE_GAIN_LIMIT = 0.1
 """With the measured policy-input noise: one std of an input's noise may move the linear policy's
 pre-squash output at most this much, rad (``PilcoConfig.noise_gain_limit``; about 1.5 deg of fin or
-150 rpm per input). The PID's own gains, in these units, use 0.01-0.04 of it."""
+150 rpm per input). The PID's own gains move it 0.01-0.04 rad on the noise of waypoint seed 0."""
 PENALISED_WEIGHT = 20.0
 """Per-step weight of the predicted breach probability in the re-optimisation after a predicted breach."""
 
