@@ -121,6 +121,15 @@ def success(spec: LearningSpec, metrics: dict[str, Any], result: EpisodeResult, 
     return result.abort is None and rmse is not None and pid_rmse is not None and rmse <= pid_rmse
 
 
+def _or_latest(path: Path) -> Path:
+    """``path`` (``kind-NNN.npz``) if it exists, else the latest file of its kind: a training that
+    failed numerically wrote none of its own."""
+    if path.exists():
+        return path
+    older = sorted(path.parent.glob(f"{path.stem.split('-')[0]}-*.npz"))
+    return older[-1] if older else path
+
+
 class Campaign:
     """One scenario's campaign in a run directory (resumes from what ``campaign.json`` records)."""
 
@@ -255,14 +264,9 @@ class Campaign:
                 infos += more_infos
         start_from = warm_start_iteration(self.state.episodes, self.state.trainings,
                                           self.settings.get("warm_start", "last"), iteration)
-        previous = self.state.root / "policies" / f"params-{start_from:03d}.npz"
-        previous_gp = self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz"
-        if not previous.exists() or not previous_gp.exists():
-            # after a failed training (no files of its own), warm-start from the last that wrote them
-            older = sorted(self.state.root.glob("policies/params-*.npz"))
-            previous = previous if previous.exists() or not older else older[-1]
-            older_gp = sorted(self.state.root.glob("policies/gp-*.npz"))
-            previous_gp = previous_gp if previous_gp.exists() or not older_gp else older_gp[-1]
+        previous = _or_latest(self.state.root / "policies" / f"params-{start_from:03d}.npz")
+        previous_gp = _or_latest(self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz")
+        used = [f"{i.path.name}: {i.note}" for i in infos]
         stop = asyncio.Event()
         watcher = asyncio.create_task(self.flyer.watch_health(stop, self.state.path("link-health.jsonl")))
         try:
@@ -282,7 +286,7 @@ class Campaign:
             self.hooks.on_stage(note)
             doc = {"iteration": iteration, "policy": None, "policy_hash": None, "refused": True, "failed": note,
                    "predicted_cost": None, "breach_probability": None, "total_seconds": None,
-                   "episodes_used": [f"{i.path.name}: {i.note}" for i in infos], "warm_start_from": None}
+                   "episodes_used": used, "warm_start_from": None}
             self.state.path("reports", f"train-{iteration:03d}.json").write_text(dumps(doc))
             self.state.trainings.append(doc)
             self.state.save()
@@ -298,7 +302,7 @@ class Campaign:
         if learner.model is not None:
             save_hyper(self.state.path("policies", f"gp-{iteration:03d}.npz"), learner.model.hyper)
         doc = {"iteration": iteration, "policy": str(policy_path.relative_to(self.state.root)), "policy_hash": policy_hash,
-               "episodes_used": [f"{i.path.name}: {i.note}" for i in infos],
+               "episodes_used": used,
                "warm_start_from": int(previous.stem.split("-")[1]) if previous.exists() else None, **report.as_dict()}
         self.state.path("reports", f"train-{iteration:03d}.json").write_text(dumps(doc))
         self.state.trainings.append(doc)
