@@ -23,6 +23,7 @@ from firmware_iface.link import Link
 from firmware_iface.registry import split_url
 from hil.commands.compose import make_link
 from hil.commands.errors import one_line_errors
+from hil.commands.signals import run_stoppable
 from hil.control.base import Controller
 from hil.episode.session import run_dive
 from hil.episode.states import EpisodeResult
@@ -212,7 +213,7 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
         console.log(f"resuming {run_dir}: {len(state.episodes)} episodes, {len(state.trainings)} trainings done")
     try:
         with progress:
-            summary = asyncio.run(campaign.run())
+            summary = run_stoppable(campaign.run())
     except OperatorDeclined as exc:
         raise click.ClickException(f"{exc}; the vehicle stays disarmed. Re-run the same command to resume.") from None
     (run_dir / "summary.json").write_text(dumps(summary))
@@ -242,7 +243,7 @@ def train_command(run_dir: Path, envelope_file: Path | None) -> None:
 
     campaign = Campaign(state, spec, _NoFlyer(settings["link"], scenario, envelope), CampaignHooks(),
                         envelope_pitch_rad=envelope.max_pitch_rad, envelope_depth_m=envelope.hard_max_depth_m)
-    report = asyncio.run(campaign.train_next())
+    report = run_stoppable(campaign.train_next())
     if report is None:
         raise click.ClickException(f"{state.trainings[-1]['failed']}; see {run_dir / 'reports'}")
     training = state.trainings[-1]

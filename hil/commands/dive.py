@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import datetime as _dt
 import math
 from pathlib import Path
@@ -15,6 +14,7 @@ from firmware_iface.messages import ActuatorCommand
 from hil.commands.compose import make_link
 from hil.commands.errors import one_line_errors
 from hil.commands.live import LiveStatus
+from hil.commands.signals import run_stoppable
 from hil.control.base import Controller
 from hil.control.constant import ConstantController
 from hil.episode.session import run_dive
@@ -122,7 +122,7 @@ def dive_command(
 
     console = Console(stderr=True)
     with LiveStatus(console) as live:
-        result = asyncio.run(run_dive(
+        result = run_stoppable(run_dive(
             link, controller, envelope, rate_hz=rate_hz, duration_s=duration, log_path=log_path,
             metadata=metadata, nav_noise=NavNoise.uniform(max(noise if noise is not None else (scenario.noise_variance if scenario else 0.005), 1e-4)),
             metrics=metrics, on_tick=live, raw_navigation=navigation == "raw",

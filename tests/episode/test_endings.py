@@ -103,25 +103,37 @@ def test_cancellation_commands_safe_then_reraises(tmp_path: Path) -> None:
     assert log.results["outcome"] == "cancelled"
 
 
-def test_ctrl_c_on_a_real_time_dive_process(tmp_path: Path) -> None:
+def _default_stop_signals() -> None:
+    # A shell without job control starts background jobs with SIGINT ignored, and children inherit
+    # that; the dive under test must see the operator's Ctrl-C whatever started this test run.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_stop_signal_on_a_real_time_dive_process(tmp_path: Path, sig: signal.Signals) -> None:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
         [sys.executable, "-m", "hil.cli", "dive", "--controller", "constant", "--command", "1500,0,0",
          "--duration", "120", "--realtime", "--log-dir", str(tmp_path)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, preexec_fn=_default_stop_signals,
     )
     try:
         deadline = time.monotonic() + 30
         while not list(tmp_path.glob("*.mcap")) and time.monotonic() < deadline:
             time.sleep(0.1)
         time.sleep(2.0)  # a couple of seconds of real-time dive
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         out, _ = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode != 0
     assert b"Traceback" not in out, out.decode()
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 128 + signal.SIGTERM
+        assert b"stopped by SIGTERM" in out, out.decode()
+    else:
+        assert proc.returncode != 0
     (path,) = tmp_path.glob("*.mcap")
     log = read_episode(path)
     assert not log.recovered, "closed cleanly, not killed"

@@ -1,0 +1,62 @@
+"""SIGTERM and SIGHUP cancel a command's coroutine like Ctrl-C; an inherited SIG_IGN is respected."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import signal
+from collections.abc import Iterator
+
+import pytest
+
+from hil.commands.signals import Stopped, run_stoppable
+
+
+@pytest.fixture(autouse=True)
+def _restore_handlers() -> Iterator[None]:
+    saved = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGHUP)}
+    yield
+    for s, handler in saved.items():
+        signal.signal(s, handler)
+
+
+async def _signalled_dive(sig: signal.Signals, cleanup: list[str]) -> str:
+    loop = asyncio.get_running_loop()
+    loop.call_later(0.05, os.kill, os.getpid(), sig)
+    try:
+        await asyncio.sleep(5.0)
+        return "ran to the end"
+    except asyncio.CancelledError:
+        cleanup.append("safe state commanded")  # what the episode manager does before re-raising
+        raise
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_a_stop_signal_cancels_the_coroutine_and_says_so(sig: signal.Signals) -> None:
+    signal.signal(sig, signal.SIG_DFL)
+    cleanup: list[str] = []
+    with pytest.raises(Stopped) as err:
+        run_stoppable(_signalled_dive(sig, cleanup))
+    assert cleanup == ["safe state commanded"]
+    assert err.value.exit_code == 128 + int(sig)
+    assert sig.name in err.value.message
+    assert signal.getsignal(sig) is signal.SIG_DFL, "the handler is removed with the loop"
+
+
+def test_an_inherited_ignore_stays_ignored() -> None:
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)  # as under nohup
+
+    async def short() -> str:
+        asyncio.get_running_loop().call_later(0.05, os.kill, os.getpid(), signal.SIGHUP)
+        await asyncio.sleep(0.2)
+        return "ran to the end"
+
+    assert run_stoppable(short()) == "ran to the end"
+    assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+
+
+def test_a_coroutine_that_finishes_returns_its_value() -> None:
+    async def quick() -> int:
+        return 7
+
+    assert run_stoppable(quick()) == 7
