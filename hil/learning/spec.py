@@ -67,8 +67,8 @@ class LearningSpec:
         smoothing_s: width of the zero-phase smoothing of logged features before they become
             training transitions, s (``hil.learning.dataset.smooth_features``); 0 turns it off.
         lag_s: time constant of the ``lag.<action>`` features, s (the propeller's first-order lag).
-        bias_limit: the linear policy's largest bias, rad, one or one per action (the scenario's
-            [policy] bias_limit_deg).
+        bias_limit: the linear policy's bias bounds, rad: a limit for all actions, or one (low,
+            high) pair per action (the scenario's [policy] bias_limit_deg).
         policy_squash: the saturation of the policy's output (the scenario's [policy] policy_squash).
         policy_mask: (F, Dp) which policy inputs each action's linear gains may use (the scenario's
             [policy] channels; None: all).
@@ -94,7 +94,7 @@ class LearningSpec:
     smoothing_s: float = 1.5
     policy_inputs: tuple[int, ...] | None = None
     lag_s: float = 1.0
-    bias_limit: tuple[float, ...] | float = float(np.pi / 2)
+    bias_limit: tuple[tuple[float, float], ...] | float = float(np.pi / 2)
     policy_squash: str = "sin"
     policy_mask: tuple[tuple[bool, ...], ...] | None = None
 

@@ -33,9 +33,10 @@ class PilcoConfig:
             of leaving them, times ``limit_weight``, is added to each step's expected cost (0: off).
         linear_gain_limit: for the linear policy, bound each gain so that one std of its input (in
             the dataset) moves the pre-squash output at most this much, rad (None: unbounded).
-        linear_bias_limit: with those bounds, the linear policy's bias is bounded by this, rad, one
-            number or one per action (0: no bias, e.g. for a symmetric vehicle's rudder)
-            (pi / 2: up to the squash's peak; see :meth:`LinearPolicy.param_bounds`).
+        linear_bias_limit: with those bounds, the linear policy's bias is bounded by this, rad: a
+            limit L (bias in [-L, L]), one L per action (0: no bias, e.g. for a symmetric vehicle's
+            rudder), or one (low, high) pair per action (pi / 2: up to the squash's peak; see
+            :func:`~hil.pilco.policy.bias_interval`).
         policy_restarts: before each improvement, this many random parameter draws are scored by
             their expected return beside the current parameters, and the optimiser starts from the
             best (a cheap escape from the local optimum a warm start sits in; 0: off).

@@ -41,7 +41,7 @@ from hil.pilco.optimise import (
     optimise_policy,
     predict_trajectory,
 )
-from hil.pilco.policy import LinearPolicy, Params, RBFPolicy
+from hil.pilco.policy import LinearPolicy, Params, RBFPolicy, bias_interval
 from hil.pilco.policy_file import NumpyPolicy, augment, save_policy
 from hil.pilco.posterior import GPPosterior, bucket_size, pad_posterior
 from hil.pilco.propagate import LoopArrays
@@ -208,10 +208,13 @@ class PilcoLearner:
         """Fresh policy parameters (the policy's own initialisation, from ``self.rng``)."""
         kw = {} if self.config.policy_lengthscales is None else {"lengthscales": self.config.policy_lengthscales}
         params = self._masked(self.policy.init_params(self.rng, *self._init_inputs, **kw))
-        if restart and isinstance(self.policy, LinearPolicy):
-            # A linear policy starts at zero bias, i.e. mid-range actions: a restart needs other operating points too.
-            b = np.broadcast_to(np.asarray(self.config.linear_bias_limit, float), params["bias"].shape)
-            params["bias"] = self.rng.uniform(-b, b)
+        if isinstance(self.policy, LinearPolicy):
+            low, high = bias_interval(self.config.linear_bias_limit, self.policy.action_dim)
+            if restart:
+                # A linear policy starts at zero bias, i.e. mid-range actions: a restart needs other operating points too.
+                params["bias"] = self.rng.uniform(low, high)
+            else:
+                params["bias"] = np.clip(np.asarray(params["bias"], float), low, high)
         return params
 
     def _masked(self, params: Params) -> Params:

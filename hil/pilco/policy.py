@@ -152,8 +152,8 @@ class LinearPolicy(_FlatParams):
     def param_bounds(
         self, input_scale: np.ndarray, gain_limit: float, bias_limit: Any = np.pi / 2
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Flat (low, high) bounds: ``|W_fj| <= gain_limit / input_scale_j``, ``|b_f| <= bias_limit_f`` (rad;
-        one number or one per action; 0: no bias).
+        """Flat (low, high) bounds: ``|W_fj| <= gain_limit / input_scale_j`` and each bias within
+        :func:`bias_interval` of ``bias_limit`` (rad).
 
         The sine squash is monotonic only on [-pi/2, pi/2]: unbounded, the optimiser finds gains whose
         pre-squash swings over several periods, a policy that fits the model's few trajectories and
@@ -165,15 +165,36 @@ class LinearPolicy(_FlatParams):
         """
         scale = np.maximum(np.asarray(input_scale, float), 1e-9)
         w = np.broadcast_to(gain_limit / scale, (self.action_dim, self.input_dim))
-        b = np.asarray(bias_limit, float)
-        if b.shape not in ((), (self.action_dim,)) or not np.all((b >= 0.0) & (b <= np.pi / 2)):
-            raise ConfigError(f"bias_limit must be one or {self.action_dim} numbers in [0, pi/2] rad, got {bias_limit}")
-        high = self.flatten({"weights": w, "bias": np.broadcast_to(b, (self.action_dim,))})
-        return -high, high
+        b_low, b_high = bias_interval(bias_limit, self.action_dim)
+        return self.flatten({"weights": -w, "bias": b_low}), self.flatten({"weights": w, "bias": b_high})
 
     def export(self, params: Params) -> dict[str, np.ndarray]:
         """Arrays the numpy evaluator needs: weights (F, Dp), bias (F,)."""
         return {"weights": np.asarray(params["weights"], float), "bias": np.asarray(params["bias"], float)}
+
+
+def bias_interval(bias_limit: Any, action_dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-action (low, high) bias bounds, rad, from a limit L (the bias in [-L, L]), one L per action,
+    or one (low, high) pair per action, shape (F, 2); every bound within [-pi/2, pi/2].
+
+    A pair keeps an action on one side of mid-range: a propeller whose bias may sink to -pi/2 (off)
+    sits where the sine is flat, and the optimiser finds no gradient back (docs/learning.md).
+
+    Raises:
+        ConfigError: a shape other than (), (F,) or (F, 2), a limit outside [0, pi/2], a bound
+            outside [-pi/2, pi/2], or low > high.
+    """
+    b = np.asarray(bias_limit, float)
+    half = np.pi / 2 + 1e-12
+    if b.shape in ((), (action_dim,)) and np.all((b >= 0.0) & (b <= half)):
+        high = np.broadcast_to(b, (action_dim,)).copy()
+        return -high, high
+    if b.shape == (action_dim, 2) and np.all(np.abs(b) <= half) and np.all(b[:, 0] <= b[:, 1]):
+        return b[:, 0].copy(), b[:, 1].copy()
+    raise ConfigError(
+        f"bias_limit must be one number or {action_dim} numbers in [0, pi/2] rad, or {action_dim} "
+        f"(low, high) pairs within [-pi/2, pi/2], got {bias_limit!r}"
+    )
 
 
 Policy = RBFPolicy | LinearPolicy

@@ -201,15 +201,32 @@ EXTRA_STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "
 """Navigation-state fields a [policy] extra_state may name (besides ``prev.<action>`` and ``lag.<action>``)."""
 
 
-def _read_bias_limit(sec: _Section, n_actions: int) -> tuple[float, ...]:
-    """``bias_limit_deg``: one phase for every action or one per action, 0..90 deg, as rad."""
+def _read_bias_limit(sec: _Section, n_actions: int) -> tuple[tuple[float, float], ...]:
+    """``bias_limit_deg``, as one (low, high) pair per action, rad.
+
+    One entry for every action or one per action; each a limit L in 0..90 (the bias in [-L, L]) or a
+    [low, high] pair within -90..90 (deg of the squash's phase).
+    """
     value = sec.raw("bias_limit_deg")
     values = value if isinstance(value, list) else [value]
-    if len(values) not in (1, n_actions) or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
-        raise sec.fail("bias_limit_deg", f"expected a number or {n_actions} numbers, got {value!r}")
-    if not all(0.0 <= v <= 90.0 for v in values):
-        raise sec.fail("bias_limit_deg", f"each must lie in 0..90 (the squash's peak), got {value!r}")
-    return tuple(math.radians(float(v)) for v in values) * (n_actions if len(values) == 1 else 1)
+
+    def number(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    def pair(v: Any) -> bool:
+        return isinstance(v, list) and len(v) == 2 and all(number(x) for x in v)
+
+    if len(values) not in (1, n_actions) or not all(number(v) or pair(v) for v in values):
+        raise sec.fail("bias_limit_deg", f"expected a number or {n_actions} entries (numbers or [low, high] pairs), got {value!r}")
+    out = []
+    for v in values:
+        if number(v) and not 0.0 <= v <= 90.0:
+            raise sec.fail("bias_limit_deg", f"each limit must lie in 0..90 (the squash's peak), got {value!r}")
+        if pair(v) and not -90.0 <= v[0] <= v[1] <= 90.0:
+            raise sec.fail("bias_limit_deg", f"each [low, high] must satisfy -90 <= low <= high <= 90, got {value!r}")
+        low, high = (-float(v), float(v)) if number(v) else (float(v[0]), float(v[1]))
+        out.append((math.radians(low), math.radians(high)))
+    return tuple(out) * (n_actions if len(values) == 1 else 1)
 
 
 def _read_channels(sec: _Section, actions: tuple[str, ...], allowed: tuple[str, ...]) -> tuple[tuple[str, tuple[str, ...]], ...]:

@@ -128,7 +128,7 @@ class PolicySpec:
     extra_state: tuple[str, ...] | None = None
     policy_inputs: tuple[str, ...] | None = None
     action_lag_s: float = 1.0
-    bias_limit_rad: tuple[float, ...] | None = None
+    bias_limit_rad: tuple[tuple[float, float], ...] | None = None  # (low, high) per action
     policy_squash: str = "sin"
     channels: tuple[tuple[str, tuple[str, ...]], ...] | None = None
 

@@ -9,6 +9,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from hil.scenario import (
@@ -125,9 +126,12 @@ BROKEN = [
     ("waypoint", "policy.sparse_gp_limit", 1000.5, r"sparse_gp_limit: expected an integer"),
     ("waypoint", "policy.inducing_points", 0, r"inducing_points: must be >= 1"),
     ("waypoint", "policy.policy_kind", "mlp", r"policy_kind: must be one of rbf, linear"),
-    ("waypoint", "policy.bias_limit_deg", 120.0, r"bias_limit_deg: each must lie in 0..90"),
-    ("waypoint", "policy.bias_limit_deg", [90.0, -1.0, 0.0], r"bias_limit_deg: each must lie in 0..90"),
-    ("waypoint", "policy.bias_limit_deg", [90.0, 0.0], r"bias_limit_deg: expected a number or 3 numbers"),
+    ("waypoint", "policy.bias_limit_deg", 120.0, r"bias_limit_deg: each limit must lie in 0..90"),
+    ("waypoint", "policy.bias_limit_deg", [90.0, -1.0, 0.0], r"bias_limit_deg: each limit must lie in 0..90"),
+    ("waypoint", "policy.bias_limit_deg", [90.0, 0.0], r"bias_limit_deg: expected a number or 3 entries"),
+    ("waypoint", "policy.bias_limit_deg", [[10.0, 0.0], 90.0, 0.0], r"bias_limit_deg: each \[low, high\] must"),
+    ("waypoint", "policy.bias_limit_deg", [[0.0, 95.0], 90.0, 0.0], r"bias_limit_deg: each \[low, high\] must"),
+    ("waypoint", "policy.bias_limit_deg", [[0.0, 1.0, 2.0], 90.0, 0.0], r"bias_limit_deg: expected a number or 3 entries"),
     ("waypoint", "policy.policy_squash", "tanh", r"policy_squash: must be one of sin, sat, sin_clip"),
     ("waypoint", "policy.channels", {"thrust": ["e_u"]}, r"channels: unknown action 'thrust'"),
     ("waypoint", "policy.channels", {"rudder_rad": ["e_chi"]}, r"channels: rudder_rad: unknown input\(s\) 'e_chi'"),
@@ -160,6 +164,15 @@ def test_broken_scenarios_raise_clear_errors(name: str, key: str, value: Any, me
     with pytest.raises(ScenarioError, match=message) as info:
         scenario_from_dict(d, source=f"{name}-broken.toml")
     assert str(info.value).startswith(f"{name}-broken.toml: ")
+
+
+def test_bias_limits_read_as_intervals_per_action() -> None:
+    d = data("waypoint")
+    _set(d, "policy.bias_limit_deg", [[0.0, 90.0], 45.0, 0.0])
+    sc = scenario_from_dict(d, source="one-sided.toml")
+    assert np.allclose(sc.policy.bias_limit_rad, [(0.0, math.pi / 2), (-math.pi / 4, math.pi / 4), (0.0, 0.0)])
+    _set(d, "policy.bias_limit_deg", 30.0)
+    assert np.allclose(scenario_from_dict(d, source="one.toml").policy.bias_limit_rad, [(-math.pi / 6, math.pi / 6)] * 3)
 
 
 def test_broken_files(tmp_path: Path) -> None:

@@ -188,6 +188,14 @@ def test_linear_policy_bias_stays_within_its_limit() -> None:
         learner.policy.param_bounds(np.ones(2), 1.5, bias_limit=2.0)
     with pytest.raises(ConfigError, match="bias_limit"):
         learner.policy.param_bounds(np.ones(2), 1.5, bias_limit=[0.1, 0.2])  # one action, two limits
+    with pytest.raises(ConfigError, match="bias_limit"):
+        learner.policy.param_bounds(np.ones(2), 1.5, bias_limit=[[0.4, 0.2]])  # low above high
+    one_sided = PilcoLearner(_config(linear_bias_limit=[[0.2, 0.4]], policy_restarts=3), dataset=ds)
+    one_sided.fit_model()
+    assert one_sided._draw_params()["bias"][0] == 0.2, "the mid-range start moves into the interval"
+    assert all(0.2 <= one_sided._draw_params(restart=True)["bias"][0] <= 0.4 for _ in range(20))
+    one_sided.improve_policy()
+    assert 0.2 <= float(one_sided.params["bias"][0]) <= 0.4
     none = PilcoLearner(_config(linear_bias_limit=[0.0]), dataset=ds)
     none.fit_model()
     none.improve_policy()
