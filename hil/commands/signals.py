@@ -31,7 +31,9 @@ class Stopped(click.ClickException):
 def run_stoppable(main: Coroutine[Any, Any, T]) -> T:
     """``asyncio.run(main)``, with SIGTERM and SIGHUP cancelling ``main`` like Ctrl-C.
 
-    A signal that the process inherited as ignored (``nohup`` ignores SIGHUP) stays ignored.
+    A second stop signal takes its default action (the process ends at once; a dive's log is then
+    left for ``hil recover``). A signal that the process inherited as ignored (``nohup`` ignores
+    SIGHUP) stays ignored.
 
     Raises:
         Stopped: a stop signal cancelled ``main``.
@@ -45,7 +47,15 @@ def run_stoppable(main: Coroutine[Any, Any, T]) -> T:
         installed = [s for s in STOP_SIGNALS if signal.getsignal(s) is signal.SIG_DFL]
 
         def stop(sig: signal.Signals) -> None:
+            if received:
+                # The second one: what the first is waiting for (a training in its worker thread,
+                # which no cancellation interrupts) is not worth the operator's wait.
+                loop.remove_signal_handler(sig)
+                signal.raise_signal(sig)
+                return
             received.append(sig)
+            click.echo(f"{sig.name}: stopping as on Ctrl-C (a training under way finishes first; "
+                       f"{sig.name} again stops at once)", err=True)
             task.cancel()
 
         for sig in installed:

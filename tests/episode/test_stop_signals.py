@@ -5,7 +5,10 @@ from __future__ import annotations
 import asyncio
 import os
 import signal
+import subprocess
+import sys
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -60,3 +63,29 @@ def test_a_coroutine_that_finishes_returns_its_value() -> None:
         return 7
 
     assert run_stoppable(quick()) == 7
+
+
+def test_a_second_stop_signal_ends_the_process_at_once(tmp_path: Path) -> None:
+    """The first SIGTERM waits for a busy worker thread (as a campaign's training); the second does not."""
+    script = tmp_path / "busy.py"
+    script.write_text(
+        "import asyncio, threading, time\n"
+        "from hil.commands.signals import run_stoppable\n"
+        "async def main():\n"
+        "    print('ready', flush=True)\n"
+        "    await asyncio.to_thread(time.sleep, 60)\n"
+        "run_stoppable(main())\n"
+    )
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL))
+    try:
+        assert proc.stdout is not None and proc.stdout.readline() == b"ready\n"
+        proc.send_signal(signal.SIGTERM)
+        with pytest.raises(subprocess.TimeoutExpired):
+            proc.wait(timeout=1.0)  # the worker thread holds the first one up
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == -signal.SIGTERM
+        assert b"SIGTERM again stops at once" in proc.stderr.read()  # type: ignore[union-attr]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
