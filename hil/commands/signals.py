@@ -54,8 +54,7 @@ def run_stoppable(main: Coroutine[Any, Any, T]) -> T:
                 signal.raise_signal(sig)
                 return
             received.append(sig)
-            click.echo(f"{sig.name}: stopping as on Ctrl-C (a training under way finishes first; "
-                       f"{sig.name} again stops at once)", err=True)
+            click.echo(f"{sig.name}: stopping as on Ctrl-C; {sig.name} again stops at once", err=True)
             task.cancel()
 
         for sig in installed:
