@@ -74,14 +74,19 @@ def main() -> None:
                 summaries.setdefault(name, []).append(summary)
     print()
     print(f"learning campaigns, {args.seeds} seeds, {args.episodes} learning dives each; median [min, max]")
-    print(f"{'scenario':>9} {'metric':>15} {'PID':>28} {'PILCO best tested':>28} {'first success':>22} {'train s/iter':>22}  paper PID / PILCO")
+    print(f"{'scenario':>9} {'metric':>15} {'PID':>28} {'PILCO best tested':>28} {'best completed test':>28} "
+          f"{'first success':>22} {'train s/iter':>22}  paper PID / PILCO")
     for name, rows in summaries.items():
         metric, paper_pid, paper_pilco = PAPER[name]
         pid = [(r.get("pid") or {}).get(metric) for r in rows]
         best = [(r.get("pilco_best") or {}).get(metric) for r in rows]
+        # "best tested" falls back on a test the envelope cut short; this column never does.
+        completed = [min((e[metric] for e in r["episodes"] if e["controller"] == "policy" and not e.get("test_aborted")
+                          and e.get(metric) is not None), default=None) for r in rows]
         first = [r.get("first_success_episode") for r in rows]
         train = [e["train_seconds"] for r in rows for e in r["episodes"] if e.get("train_seconds")]
-        print(f"{name:>9} {metric:>15} {spread(pid):>28} {spread(best):>28} {spread(first):>22} {spread(train):>22}  "
+        print(f"{name:>9} {metric:>15} {spread(pid):>28} {spread(best):>28} {spread(completed):>28} "
+              f"{spread(first):>22} {spread(train):>22}  "
               f"{paper_pid} / {paper_pilco}")
         successes = sum(r.get("first_success_episode") is not None for r in rows)
         tests = [e for r in rows for e in r["episodes"] if e["controller"] == "policy"]
