@@ -177,8 +177,8 @@ def bias_interval(bias_limit: Any, action_dim: int) -> tuple[np.ndarray, np.ndar
     """Per-action (low, high) bias bounds, rad, from a limit L (the bias in [-L, L]), one L per action,
     or one (low, high) pair per action, shape (F, 2); every bound within [-pi/2, pi/2].
 
-    A pair keeps an action on one side of mid-range: a propeller whose bias may sink to -pi/2 (off)
-    sits where the sine is flat, and the optimiser finds no gradient back (docs/learning.md).
+    A pair keeps an action's zero-feedback output on one side of mid-range, e.g. a propeller that
+    should not idle when every error is zero.
 
     Raises:
         ConfigError: a shape other than (), (F,) or (F, 2), a limit outside [0, pi/2], a bound
