@@ -8,12 +8,17 @@ directory under ``--out`` (re-running resumes instead of starting over). Run:
 
 This is long: each training iteration takes up to a minute, so 3 scenarios x 3 seeds x 10 episodes
 is of the order of an hour or more on 2 cores.
+
+After the depth campaigns, the three-target test (``depth3``: a middle target at 3 m, the held
+depth still 5 m) is flown by the PID and by each depth campaign's policy (its first success, else
+its best completed test, else its best test) with ``hil dive``; the figures land in ``depth-sN/depth3.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import subprocess
 import sys
 import time
@@ -32,6 +37,47 @@ def spread(values: list[float | None]) -> str:
     if not v:
         return "-"
     return f"{np.median(v):.3g} [{min(v):.3g}, {max(v):.3g}] (n={len(v)})"
+
+
+def depth3(run: Path, summary: dict, seed: int) -> dict:
+    """The three-target test of one depth campaign: the PID and the campaign's chosen policy on
+    ``depth3`` (cached in ``run/depth3.json``)."""
+    out = run / "depth3.json"
+    if out.exists():
+        return json.loads(out.read_text())
+    files = {t["policy_hash"]: t["policy"] for t in json.loads((run / "campaign.json").read_text())["trainings"]
+             if t.get("policy")}
+    policies = [e for e in summary["episodes"] if e["controller"] == "policy" and e.get("policy_hash") in files]
+    chosen = next((e for e in policies if e.get("success")), None) or min(
+        (e for e in policies if not e.get("test_aborted") and e.get("depth_rmse_m") is not None),
+        key=lambda e: e["depth_rmse_m"], default=None) or summary.get("pilco_best")
+    policy = files.get(chosen["policy_hash"]) if chosen else None
+    result: dict = {"policy": policy, "episode": chosen and chosen["index"]}
+    for who, extra in (("pid", ["--controller", "pid"]),
+                       ("pilco", ["--controller", "policy", "--policy", str(run / policy)] if policy else None)):
+        if extra is None:
+            result[who] = None
+            continue
+        proc = subprocess.run([sys.executable, "-m", "hil.cli", "dive", "--scenario", "depth3", *extra, "--seed",
+                               str(seed * 1000 + 900), "--log-dir", str(run / "depth3")], capture_output=True, text=True)
+        fields = dict(re.findall(r"^  (\w+): (.+)$", proc.stdout, re.M))
+        outcome = re.search(r"^(\w+): .*\bticks\b", proc.stdout, re.M)
+        result[who] = {"outcome": outcome.group(1) if outcome else f"failed: {proc.stderr.strip()[-200:]}",
+                       **{k: _number(v) for k, v in fields.items()}}
+    out.write_text(json.dumps(result, indent=1))
+    return result
+
+
+def _number(text: str) -> float | bool | str | None:
+    """A metric value as printed by ``hil dive``."""
+    if text in ("True", "False"):
+        return text == "True"
+    if text == "None":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return text
 
 
 def main() -> None:
@@ -54,7 +100,10 @@ def main() -> None:
         if args.report_only:
             if not (run / "summary.json").exists():
                 return name, seed, None, f"no {run / 'summary.json'}"
-            return name, seed, json.loads((run / "summary.json").read_text()), "read"
+            summary = json.loads((run / "summary.json").read_text())
+            if name == "depth" and (run / "depth3.json").exists():
+                summary["_depth3"] = json.loads((run / "depth3.json").read_text())
+            return name, seed, summary, "read"
         t0 = time.perf_counter()
         proc = subprocess.run([sys.executable, "-m", "hil.cli", "campaign", name, "--seed", str(seed), "--episodes",
                                str(args.episodes), "--run-dir", str(run), "--yes", *args.campaign_args],
@@ -64,6 +113,8 @@ def main() -> None:
             return name, seed, None, f"FAILED ({proc.stderr.strip().splitlines()[-1:]})"
         summary = json.loads((run / "summary.json").read_text())
         summary["_wall_s"] = wall
+        if name == "depth":
+            summary["_depth3"] = depth3(run, summary, seed)
         return name, seed, summary, f"done in {wall:.0f} s"
 
     summaries: dict[str, list[dict]] = {}
@@ -93,6 +144,14 @@ def main() -> None:
         print(f"{'':>9} {'':>15} successful campaigns: {successes}/{len(rows)}; policy tests completed: "
               f"{sum(not e.get('test_aborted') for e in tests)}/{len(tests)}; "
               f"aborted learning dives: {sum(e['aborted'] for r in rows for e in r['episodes'])}")
+        three = [r["_depth3"] for r in rows if r.get("_depth3")]
+        if three:
+            pid3 = [(d.get("pid") or {}).get(metric) for d in three]
+            pilco3 = [(d.get("pilco") or {}).get(metric) for d in three]
+            reached = [bool((d.get("pilco") or {}).get("reached_all_targets")) for d in three]
+            outcomes = [(d.get("pilco") or {}).get("outcome", "no policy") for d in three]
+            print(f"{'depth3':>9} {metric:>15} {spread(pid3):>28} {spread(pilco3):>28}   three-target test of each "
+                  f"campaign's policy: all targets reached {sum(reached)}/{len(three)}; outcomes {', '.join(outcomes)}")
 
 
 if __name__ == "__main__":

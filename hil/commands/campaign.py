@@ -138,7 +138,14 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
 @click.option("--link", "url", default="sil:", show_default=True, help="sil: (embedded plant) or a vehicle URL.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--episodes", "max_episodes", type=int, default=10, show_default=True, help="Learning dives in all (random + policy).")
-@click.option("--random-episodes", "n_random", type=int, default=2, show_default=True)
+@click.option("--random-episodes", "n_random", type=int, default=2, show_default=True, help="Exploration dives before the first training.")
+@click.option("--explore", type=click.Choice(["random", "pid"]), default=None,
+              help="Exploration dives: random actuation (the paper's), or the PID baseline with random perturbations. "
+                   "Default: the scenario's [training].exploration.")
+@click.option("--policy-init", type=click.Choice(["random", "pid"]), default=None,
+              help="The first (linear) policy: a random draw (the paper's), or a least-squares fit of the PID "
+                   "baseline's commands at the start of its dive; PILCO optimises it from there. "
+                   "Default: the scenario's [training].policy_init.")
 @click.option("--stop-on-success/--all-episodes", default=False, show_default=True)
 @click.option("--breach-threshold", type=float, default=0.2, show_default=True,
               help="Predicted breach probability above which a policy is penalised, then refused.")
@@ -147,12 +154,14 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
               help="Wall-clock cap on each training's policy optimisation; 0: iterations only, so that a SIL "
                    f"campaign repeats exactly from its seed. Default: 0 on sil:, {POLICY_TIME_BUDGET_S:g} s on a "
                    "vehicle link (the wait between dives).")
-@click.option("--limit-penalty", type=click.FloatRange(min=0.0), default=LIMIT_PENALTY, show_default=True,
-              help="Per-step weight of the predicted probability of leaving the envelope, in every policy optimisation.")
+@click.option("--limit-penalty", type=click.FloatRange(min=0.0), default=None,
+              help="Per-step weight of the predicted probability of leaving the envelope, in every policy optimisation. "
+                   f"Default: the scenario's [training].limit_penalty, else {LIMIT_PENALTY:g}.")
 @click.option("--learn-pitch-limit-deg", type=click.FloatRange(min=1.0, max=90.0), default=None,
               help="Pitch limit of the policy penalty and the breach check, deg (default: the envelope's).")
-@click.option("--warm-start", type=click.Choice(["last", "best"]), default="last", show_default=True,
-              help="Start each policy optimisation from the last policy (PILCO's usual), or from the one that flew best so far.")
+@click.option("--warm-start", type=click.Choice(["last", "best"]), default=None,
+              help="Start each policy optimisation from the last policy (PILCO's usual), or from the one that flew best "
+                   "so far. Default: the scenario's [training].warm_start.")
 @click.option("--on-refusal", type=click.Choice(["random", "perturb"]), default="random", show_default=True,
               help="In place of a refused policy, fly random actuation, or the best policy so far with random perturbations.")
 @click.option("--policy-noise/--no-policy-noise", default=True, show_default=True,
@@ -161,13 +170,22 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
 @click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
 @click.option("--yes", is_flag=True, help="Do not ask before each dive (SIL, CI).")
 @one_line_errors
-def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: int, max_episodes: int, n_random: int,
+def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: int, max_episodes: int, n_random: int, explore: str | None,
+                     policy_init: str | None,
                      stop_on_success: bool, breach_threshold: float, policy_maxiter: int, policy_seconds: float | None,
-                     limit_penalty: float, learn_pitch_limit_deg: float | None, warm_start: str, on_refusal: str,
+                     limit_penalty: float | None, learn_pitch_limit_deg: float | None, warm_start: str | None, on_refusal: str,
                      policy_noise: bool, envelope_file: Path | None, yes: bool) -> None:
     """Learn SCENARIO's controller with PILCO: explore, then train and dive, side by side with PID."""
     scenario, envelope = _setup(scenario_name, envelope_file)
     spec = learning_spec(scenario, envelope)
+    recipe = scenario.training  # the scenario's defaults for what the command line leaves out
+    explore = explore or recipe.exploration
+    policy_init = policy_init or recipe.policy_init
+    warm_start = warm_start or recipe.warm_start
+    if limit_penalty is None:
+        limit_penalty = recipe.limit_penalty if recipe.limit_penalty is not None else LIMIT_PENALTY
+    if policy_init == "pid" and spec.policy_kind != "linear":
+        raise click.UsageError(f"--policy-init pid fits a linear policy; {scenario.name}'s policy is {spec.policy_kind}")
     run_dir = run_dir or Path("runs") / f"{scenario.name}-s{seed}"
     embedded = split_url(url)[0] == "sil"
     if policy_seconds is None:
@@ -177,7 +195,7 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
         policy_seconds = 0.0 if embedded else POLICY_TIME_BUDGET_S
     source = Path(scenario_name)
     settings = {"scenario": scenario.name, "scenario_file": str(source.resolve()) if source.is_file() else scenario_name,
-                "seed": seed, "link": url, "max_episodes": max_episodes, "n_random": n_random,
+                "seed": seed, "link": url, "max_episodes": max_episodes, "n_random": n_random, "explore": explore, "policy_init": policy_init,
                 "stop_on_success": stop_on_success, "breach_threshold": breach_threshold, "policy_maxiter": policy_maxiter,
                 "policy_seconds": policy_seconds, "limit_penalty": limit_penalty,
                 "learn_pitch_limit_deg": learn_pitch_limit_deg,

@@ -20,6 +20,7 @@ from hil.control.factory import make_controller
 from hil.episode.states import EpisodeResult
 from hil.learning.controllers import (
     ExploreController,
+    PerturbedBaselineController,
     PerturbedPolicyController,
     PolicyController,
 )
@@ -55,6 +56,9 @@ PAPER = {
 }
 """The paper's reported results (NOTES section 3): PID and PILCO task metrics, episodes to a usable policy."""
 
+
+EXPLORATION = ("random", "pid-perturbed")
+"""Controller kinds of the exploration dives that open a campaign (``--explore``)."""
 
 PID_MODEL_HORIZONS = 2
 """Training horizons of the PID baseline dive's start that enter the dynamics model (``model_data = "all"``)."""
@@ -150,8 +154,8 @@ class Campaign:
         s = self.settings
         if self.state.pid is None:
             await self._pid_baseline()
-        while sum(e["controller"] == "random" for e in self.state.episodes) < s["n_random"]:
-            await self._explore()
+        while sum(e["controller"] in EXPLORATION for e in self.state.episodes) < s["n_random"]:
+            await self._explore(s.get("explore", "random"))
         while len(self.state.episodes) < s["max_episodes"]:
             if s.get("stop_on_success") and self.first_success() is not None:
                 break
@@ -174,20 +178,28 @@ class Campaign:
                           "outcome": result.outcome.value, **metrics}
         self.state.save()
 
-    async def _explore(self) -> None:
+    async def _explore(self, how: str = "random") -> None:
+        """One exploration dive on the training course: random actuation, or the PID perturbed."""
         index = len(self.state.episodes)
-        self._confirm(f"Dive {index}: random actuation for {self.spec.scenario.training.duration_s:g} s.")
-        self.hooks.on_stage(f"episode {index}: random actuation")
-        ctrl = ExploreController(self.spec, seed=self.settings["seed"] * 1000 + index)
-        path = self.state.path("episodes", f"{index:03d}-random.mcap")
-        result = await self._fly(ctrl, "train", path, seed=self.settings["seed"] * 1000 + index, label="random")
-        self._record(index, "random", path, result, None, None, None)
+        seed = self.settings["seed"] * 1000 + index
+        duration = f"{self.spec.scenario.training.duration_s:g} s"
+        if how == "pid":
+            what, kind = f"the PID baseline with random perturbations for {duration}", "pid-perturbed"
+            ctrl: Controller = PerturbedBaselineController(self.spec, make_controller(self.spec.scenario, "pid", "train"), seed)
+        else:
+            what, kind = f"random actuation for {duration}", "random"
+            ctrl = ExploreController(self.spec, seed=seed)
+        self._confirm(f"Dive {index}: {what}.")
+        self.hooks.on_stage(f"episode {index}: {what}")
+        path = self.state.path("episodes", f"{index:03d}-{kind}.mcap")
+        result = await self._fly(ctrl, "train", path, seed=seed, label=kind)
+        self._record(index, kind, path, result, None, None, None)
 
     async def _explore_instead(self) -> None:
         """The dive in place of a refused policy: around the best policy that flew, else random."""
         best = best_flown(self.state.episodes, self.state.trainings) if self.settings.get("on_refusal") == "perturb" else None
         if best is None or best.get("aborted"):
-            await self._explore()
+            await self._explore(self.settings.get("explore", "random"))
             return
         index = len(self.state.episodes)
         training = training_of(self.state.trainings, best["policy_hash"])
@@ -267,6 +279,13 @@ class Campaign:
         previous = _or_latest(self.state.root / "policies" / f"params-{start_from:03d}.npz")
         previous_gp = _or_latest(self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz")
         used = [f"{i.path.name}: {i.note}" for i in infos]
+        imitate = None
+        pid_log = self.state.path("tests", "pid.mcap")
+        if self.settings.get("policy_init") == "pid" and not previous.exists() and pid_log.exists():
+            # The first policy starts from a linear fit of the PID baseline's commands at the start
+            # of its dive (the same transitions the model learns from), not from a random draw.
+            (pid_x, pid_u, _), _ = run_dataset([pid_log], self.spec, head=PID_MODEL_HORIZONS * self.spec.horizon)
+            imitate = (pid_x, pid_u)
         stop = asyncio.Event()
         watcher = asyncio.create_task(self.flyer.watch_health(stop, self.state.path("link-health.jsonl")))
         try:
@@ -278,6 +297,7 @@ class Campaign:
                 policy_seconds=self.settings.get("policy_seconds", POLICY_TIME_BUDGET_S),
                 limit_penalty=self.settings.get("limit_penalty", LIMIT_PENALTY),
                 obs_noise=measurement_noise(infos) if self.settings.get("policy_noise", True) else None,
+                imitate=imitate,
             )  # fmt: skip
         except NumericalError as exc:
             # A numerical failure loses nothing: it is recorded as a refused training (no policy),

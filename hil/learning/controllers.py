@@ -1,4 +1,4 @@
-"""Controllers that fly on learned-policy features: the PILCO policy itself and random exploration.
+"""Controllers that fly on learned-policy features: the PILCO policy itself and exploration.
 
 Both compute the scenario's state features from the guidance law every tick and expose them in
 ``internals()`` as ``x.<name>`` (and the normalised actions as ``a.<name>``), so a dive's log holds
@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from firmware_iface.messages import ActuatorCommand
+from hil.control.base import Controller
 from hil.control.factory import make_guidance
 from hil.learning.spec import LearningSpec, lag_gain
 from hil.navstate import NavState
@@ -183,3 +184,47 @@ class PerturbedPolicyController(PolicyController):
     def action(self, x: np.ndarray) -> np.ndarray:
         """The policy's action plus the next perturbation (clipped to [-1, 1] by the caller)."""
         return super().action(x) + next(self._noise)
+
+
+class PerturbedBaselineController(FeatureController):
+    """A baseline controller (the scenario's PID) plus smooth random actuation: exploration that
+    stays where the vehicle flies. ``internals()`` adds the baseline's own normalised actions as
+    ``base.<action>``.
+
+    Random fin commands at cruise thrust pitch an open-loop unstable hull past the envelope within
+    seconds; a model learned from such dives spreads its pitch so wide at thrust that every
+    propeller-on policy looks like a breach. Perturbing a stabilising baseline excites the same
+    actuators (the noise is independent of the state, so the model can tell what each one does)
+    at the attitudes and speeds a working policy will fly. The baseline's gains never enter the
+    policy.
+
+    Args:
+        baseline: a fresh baseline controller on the training course.
+        seed: random stream.
+        correlation, sigma: the Gauss-Markov perturbation of the normalised actions.
+    """
+
+    def __init__(self, spec: LearningSpec, baseline: Controller, seed: int, *,
+                 correlation: float = 0.8, sigma: float = 0.25) -> None:
+        super().__init__(spec, "train")
+        self.baseline = baseline
+        self._noise = GaussMarkov(spec.action_dim, seed, correlation, sigma)
+        self._base_action = spec.actions.neutral()
+
+    def reset(self) -> None:
+        """Restart guidance and the baseline's loops; the random stream carries on."""
+        super().reset()
+        self.baseline.reset()
+        self._noise.reset()
+
+    def __call__(self, t: float, state: NavState) -> ActuatorCommand:
+        """The baseline's command, normalised, perturbed and mapped back to a command."""
+        cmd = self.baseline(t, state)
+        self._base_action = self.spec.actions.from_columns({n: np.array([getattr(cmd, n)]) for n in self.spec.actions.names})[0]
+        out = super().__call__(t, state)
+        self._internals.update({f"base.{n}": float(v) for n, v in zip(self.spec.actions.names, self._base_action)})
+        return out
+
+    def action(self, x: np.ndarray) -> np.ndarray:
+        """The baseline's normalised action plus the next perturbation (clipped by the caller)."""
+        return self._base_action + next(self._noise)

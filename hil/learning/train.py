@@ -164,6 +164,7 @@ def train_policy(
     policy_seconds: float = POLICY_TIME_BUDGET_S,
     limit_penalty: float = LIMIT_PENALTY,
     obs_noise: np.ndarray | None = None,
+    imitate: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[PilcoLearner, TrainReport]:
     """Fit the GP on all transitions, optimise the policy (warm start), predict cost and breach risk.
 
@@ -175,6 +176,8 @@ def train_policy(
     ``penalised``); if it is still
     above, ``refused`` is set and the caller must not fly it. ``obs_noise``: (D,) variance of the
     measurement noise on the policy's inputs, in every rollout (e.g. ``dataset.measurement_noise``).
+    ``imitate``: (states, normalised actions) of a demonstration; without ``previous_params`` the
+    (linear) policy starts from their least-squares fit instead of a random draw.
 
     Raises:
         DatasetError, NumericalError: from the PILCO library (too little data, numerical failure).
@@ -184,14 +187,15 @@ def train_policy(
         return _train_policy(spec, data, starts, seed=seed, previous_params=previous_params,
                              previous_hyper=previous_hyper, limits=limits, breach_threshold=breach_threshold,
                              policy_maxiter=policy_maxiter, policy_seconds=policy_seconds,
-                             limit_penalty=limit_penalty, obs_noise=obs_noise)
+                             limit_penalty=limit_penalty, obs_noise=obs_noise, imitate=imitate)
 
 
 def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.ndarray], starts: np.ndarray, *,
                   seed: int, previous_params: dict[str, np.ndarray] | None, previous_hyper: GPHyperparameters | None,
                   limits: list[BreachLimit] | None, breach_threshold: float,
                   policy_maxiter: int, policy_seconds: float, limit_penalty: float,
-                  obs_noise: np.ndarray | None) -> tuple[PilcoLearner, TrainReport]:
+                  obs_noise: np.ndarray | None,
+                  imitate: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[PilcoLearner, TrainReport]:
     t_start = time.perf_counter()
     x, u, x_next = data
     notes: list[str] = []
@@ -227,6 +231,9 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         notes.append("fewer than 50 transitions: no held-out check")
     if previous_params is not None:
         learner.params = {k: np.asarray(v, float) for k, v in previous_params.items()}
+    elif imitate is not None:
+        learner.imitate(*imitate)
+        notes.append(f"policy started from a least-squares fit of {len(imitate[0])} demonstrated actions")
     t_opt = time.perf_counter()
     res = learner.improve_policy()
     predicted = learner.predict()

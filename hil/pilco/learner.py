@@ -226,6 +226,42 @@ class PilcoLearner:
             raise ConfigError(f"linear_mask has shape {mask.shape}, expected {(self.policy.action_dim, self.policy.input_dim)}")
         return {**params, "weights": np.where(mask, np.asarray(params["weights"], float), 0.0)}
 
+    def imitate(self, states: np.ndarray, actions: np.ndarray) -> None:
+        """Set the linear policy to the least-squares fit of (state, action) pairs, e.g. a
+        demonstration, as the start of the next optimisation.
+
+        The pre-squash targets are ``arcsin(a / u_max)`` (actions within 0.1 % of the limit count as
+        at it); each action uses only its ``linear_mask`` inputs; the fit is then clipped into the
+        optimiser's bounds (gain and bias limits).
+
+        Args:
+            states: (N, D) states, as the dataset holds them.
+            actions: (N, F) actions, in the units of ``u_max``.
+
+        Raises:
+            ConfigError: the policy is not linear, or the shapes do not match.
+        """
+        if not isinstance(self.policy, LinearPolicy):
+            raise ConfigError("only a linear policy can be fitted to demonstrations")
+        states, actions = np.atleast_2d(np.asarray(states, float)), np.atleast_2d(np.asarray(actions, float))
+        if states.shape[1:] != (self.config.state_dim,) or actions.shape != (len(states), self.config.action_dim):
+            raise ConfigError(f"imitate needs (N, {self.config.state_dim}) states and (N, {self.config.action_dim}) "
+                              f"actions, got {states.shape} and {actions.shape}")
+        z = augment(states, self.spec.angle_indices)[:, list(self.spec.policy_inputs)]  # type: ignore[arg-type]
+        target = np.arcsin(np.clip(actions / np.asarray(self.config.u_max, float), -0.999, 0.999))
+        mask = np.ones((self.policy.action_dim, self.policy.input_dim), bool) if self.config.linear_mask is None \
+            else np.asarray(self.config.linear_mask, bool)
+        weights, bias = np.zeros(mask.shape), np.zeros(self.policy.action_dim)
+        for f in range(self.policy.action_dim):
+            design = np.column_stack([z[:, mask[f]], np.ones(len(z))])
+            coef = np.linalg.lstsq(design, target[:, f], rcond=None)[0]
+            weights[f, mask[f]], bias[f] = coef[:-1], coef[-1]
+        flat = self.policy.flatten({"weights": weights, "bias": bias})
+        bounds = self._bounds()
+        if bounds is not None:
+            flat = np.clip(flat, *bounds)
+        self.params = self.policy.unflatten(flat)
+
     def screen_restarts(self) -> tuple[int, float]:
         """Score ``policy_restarts`` random draws and the current parameters; keep the best.
 

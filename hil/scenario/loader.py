@@ -64,7 +64,13 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     targets = train.points("targets_m") if kind != "path" else ()
     if kind != "path" and not targets:
         raise train.fail("targets_m", "needs at least one target")
-    training = TrainingSpec(train.num("duration_s", positive=True), targets)
+    training = TrainingSpec(
+        train.num("duration_s", positive=True), targets,
+        exploration=train.text("exploration", "random", choices=("random", "pid")),
+        limit_penalty=train.num("limit_penalty", None, lo=0.0),
+        warm_start=train.text("warm_start", "last", choices=("last", "best")),
+        policy_init=train.text("policy_init", "random", choices=("random", "pid")),
+    )  # fmt: skip
     train.close()
     envelope = _read_envelope(top.sub("envelope"))  # type: ignore[arg-type]
     policy = _read_policy(top.sub("policy"), kind)  # type: ignore[arg-type]

@@ -79,10 +79,22 @@ class LosSpec:
 
 @dataclass(frozen=True)
 class TrainingSpec:
-    """Learning episodes: length (s) and, for waypoint kinds, the training targets (m)."""
+    """Learning episodes: length (s) and, for waypoint kinds, the training targets (m); and the
+    scenario's defaults for ``hil campaign`` (its options override them).
+
+    Attributes:
+        exploration: the opening dives, "random" actuation or the "pid" baseline perturbed.
+        limit_penalty: per-step weight of the predicted breach probability (None: the CLI's default).
+        warm_start: each optimisation starts from the "last" policy or the "best" flown so far.
+        policy_init: the first linear policy, a "random" draw or a fit of the "pid" baseline's commands.
+    """
 
     duration_s: float
     targets_m: tuple[Point, ...]
+    exploration: str = "random"
+    limit_penalty: float | None = None
+    warm_start: str = "last"
+    policy_init: str = "random"
 
 
 @dataclass(frozen=True)

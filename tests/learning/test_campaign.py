@@ -144,3 +144,32 @@ def test_a_training_that_fails_numerically_explores_instead_and_the_next_starts_
     assert not (run / "policies" / "params-002.npz").exists()
     assert trainings[2]["warm_start_from"] == 1 and calls == [True, True], "the third starts from policy 1's files"
     assert summary["episodes"][3]["policy_hash"] == trainings[2]["policy_hash"]
+
+
+def test_the_scenario_file_sets_the_campaign_recipe_and_the_command_line_overrides_it(tmp_path: Path) -> None:
+    # The shipped depth file explores with the PID perturbed, penalises breaches by 1 and warm-starts
+    # from the best policy; --policy-init pid (not in the file) starts the first policy from a fit of
+    # the PID's commands, and a policy-init for an RBF policy is refused before anything flies.
+    text = resources.files("hil.scenarios").joinpath("depth.toml").read_text()
+    scenario = tmp_path / "depth-short.toml"
+    scenario.write_text(text.replace("duration_s = 12.0", "duration_s = 4.0"))
+    run = tmp_path / "run"
+    _campaign(scenario, run, 2, "--policy-init", "pid")
+    doc = json.loads((run / "campaign.json").read_text())
+    assert [e["controller"] for e in doc["episodes"]] == ["pid-perturbed", "policy"]
+    assert {k: doc["settings"][k] for k in ("explore", "limit_penalty", "warm_start", "policy_init")} == {
+        "explore": "pid", "limit_penalty": 1.0, "warm_start": "best", "policy_init": "pid"}
+    assert read_episode(run / doc["episodes"][0]["log"]).metadata["controller"] == "pid-perturbed"
+    report = json.loads((run / "reports" / "train-001.json").read_text())
+    assert any("least-squares fit of 40 demonstrated actions" in n for n in report["notes"]), report["notes"]
+    # The command line wins over the file.
+    other = tmp_path / "other"
+    _campaign(scenario, other, 1, "--explore", "random", "--limit-penalty", "3")
+    doc = json.loads((other / "campaign.json").read_text())
+    assert doc["episodes"][0]["controller"] == "random" and doc["settings"]["limit_penalty"] == 3.0
+    rbf = tmp_path / "depth-rbf.toml"
+    rbf.write_text(scenario.read_text().replace('policy_kind = "linear"', 'policy_kind = "rbf"')
+                   .replace("channels =", "# channels ="))
+    result = CliRunner().invoke(main, ["campaign", str(rbf), "--run-dir", str(tmp_path / "rbf"), "--policy-init", "pid", "--yes"])
+    assert result.exit_code != 0 and "fits a linear policy" in result.output, result.output
+    assert not (tmp_path / "rbf").exists()

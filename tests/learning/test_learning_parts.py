@@ -16,7 +16,7 @@ from hil.cli import main
 from hil.commands.compose import make_link
 from hil.control.factory import make_controller
 from hil.episode.session import run_dive
-from hil.learning.controllers import ExploreController
+from hil.learning.controllers import ExploreController, PerturbedBaselineController
 from hil.learning.dataset import (
     episode_data,
     measurement_noise,
@@ -69,7 +69,9 @@ def test_shipped_specs_add_rates_propeller_speed_and_surface_with_zero_cost() ->
     assert shipped.cost_weights[3:] == (0.0,) * 4
     assert shipped.policy_inputs == (0, 1, 2, 3, 4, 5), "z is for the dynamics model only"
     depth = learning_spec(load_scenario("depth"), load_envelope())
-    assert depth.state_names[4:] == ("q", "r", "lag.propeller_rpm") and depth.policy_inputs is None
+    assert depth.state_names[4:] == ("q", "r", "lag.propeller_rpm", "z") and depth.policy_inputs == (0, 1, 2, 3, 4, 5, 6)
+    path = learning_spec(load_scenario("path"), load_envelope())
+    assert path.state_names[3:] == ("q", "r", "lag.propeller_rpm") and path.policy_inputs is None, "the default extra state"
 
 
 def test_spec_adds_rates_with_zero_cost(spec) -> None:  # type: ignore[no-untyped-def]
@@ -383,3 +385,36 @@ def test_a_predicted_breach_re_optimises_with_a_heavier_penalty_then_refuses(exp
         assert report.penalised and report.refused
         assert any(weighted in note for note in report.notes), report.notes
         assert report.policy_evals > 0 and np.isfinite(report.objective_start) and np.isfinite(report.objective_end)
+
+
+def test_perturbed_pid_exploration_stays_near_the_pid_and_excites_every_actuator(tmp_path: Path) -> None:
+    """``--explore pid``: the depth PID on the training course, plus noise that does not follow the state."""
+    sc = load_scenario("depth")
+    env = tightened_by(load_envelope(), sc.envelope)
+    spec = learning_spec(sc, env)
+
+    def fly(controller, name):  # type: ignore[no-untyped-def]
+        path = tmp_path / f"{name}.mcap"
+        result = asyncio.run(run_dive(make_link("sil:", scenario=sc, seed=7), controller, env, rate_hz=sc.control_rate_hz,
+                                      duration_s=sc.training.duration_s, log_path=path, metadata={},
+                                      nav_noise=NavNoise.uniform(sc.noise_variance)))
+        return result, read_episode(path)
+
+    result, log = fly(PerturbedBaselineController(spec, make_controller(sc, "pid", "train"), seed=7), "perturbed")
+    _, pid_log = fly(make_controller(sc, "pid", "train"), "pid")
+    assert result.abort is None
+    internals = log.controller_internals
+    actions = np.stack([np.asarray(internals[f"a.{n}"]) for n in spec.actions.names], axis=1)
+    base = np.stack([np.asarray(internals[f"base.{n}"]) for n in spec.actions.names], axis=1)
+    noise = actions - base
+    # Every actuator is excited, by about the configured 0.25 of its half-range (clipping aside).
+    assert np.all(noise.std(axis=0) > 0.1) and np.all(noise.std(axis=0) < 0.4), noise.std(axis=0)
+    # ...and the dive still leaves the surface like the PID's own, which random actuation does not.
+    depth, pid_depth = np.asarray(log.telemetry_filtered["z"]), np.asarray(pid_log.telemetry_filtered["z"])
+    assert depth[-1] > 1.5 and abs(depth[-1] - pid_depth[-1]) < 1.5, (depth[-1], pid_depth[-1])
+    data = episode_data(tmp_path / "perturbed.mcap", spec, smooth=False)
+    assert data.transitions >= 55, data.note
+    # The model learns from the commands the envelope let through: the fins as perturbed (the
+    # propeller's start is rate-limited by the envelope).
+    fins = [spec.actions.names.index(n) for n in ("elevator_rad", "rudder_rad")]
+    assert np.allclose(data.actions[1:-1, fins], np.clip(actions[1 : len(data.actions) - 1, fins], -1, 1), atol=0.02)

@@ -239,3 +239,27 @@ def test_restart_screening_leaves_a_bad_warm_start() -> None:
     best, _ = learner.expected_return()
     winner, value = learner.screen_restarts()
     assert value <= best + 1e-12, "the current parameters are kept unless a draw is better"
+
+
+def test_imitate_recovers_a_demonstrated_linear_policy_within_mask_and_bounds() -> None:
+    """Demonstrations from sin(W x + b) give back W and b; a masked gain stays zero, and a fit beyond
+    the bias limit is clipped to it; an RBF policy or wrong shapes are refused."""
+    ds = _two_random_episodes(6, 7)
+    rng = np.random.default_rng(3)
+    states = rng.normal(size=(200, 2))
+    demo = np.sin(np.clip(states @ np.array([0.4, -0.3]) + 0.2, -np.pi / 2, np.pi / 2))[:, None]
+    learner = PilcoLearner(_config(), dataset=ds)
+    learner.imitate(states, demo)
+    assert np.allclose(learner.params["weights"], [[0.4, -0.3]], atol=0.02)
+    assert np.isclose(learner.params["bias"][0], 0.2, atol=0.02)
+    masked = PilcoLearner(_config(linear_mask=np.array([[False, True]]), linear_bias_limit=0.1), dataset=ds)
+    masked.imitate(states, demo)
+    assert masked.params["weights"][0, 0] == 0.0 and masked.params["weights"][0, 1] < -0.1
+    assert masked.params["bias"][0] == pytest.approx(0.1), "the bias fit (0.2) clipped to its limit"
+    masked.fit_model()
+    masked.improve_policy()  # the optimiser accepts the fit as its start
+    assert masked.params["weights"][0, 0] == 0.0
+    with pytest.raises(ConfigError, match="imitate needs"):
+        learner.imitate(states[:, :1], demo)
+    with pytest.raises(ConfigError, match="linear"):
+        PilcoLearner(replace(_config(), policy_kind="rbf", n_centres=5), dataset=ds).imitate(states, demo)
