@@ -31,7 +31,7 @@ from hil.learning.campaign import Campaign, CampaignHooks, OperatorDeclined
 from hil.learning.plots import write_campaign_plots
 from hil.learning.runstate import RunState, dumps
 from hil.learning.spec import learning_spec
-from hil.learning.train import LIMIT_PENALTY, POLICY_TIME_BUDGET_S
+from hil.learning.train import BREACH_THRESHOLD, LIMIT_PENALTY, POLICY_TIME_BUDGET_S
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
 from hil.scenario import Scenario, load_scenario
@@ -147,8 +147,9 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
                    "baseline's commands at the start of its dive; PILCO optimises it from there. "
                    "Default: the scenario's [training].policy_init.")
 @click.option("--stop-on-success/--all-episodes", default=False, show_default=True)
-@click.option("--breach-threshold", type=float, default=0.2, show_default=True,
-              help="Predicted breach probability above which a policy is penalised, then refused.")
+@click.option("--breach-threshold", type=float, default=None,
+              help="Predicted breach probability above which a policy is penalised, then refused. "
+                   f"Default: the scenario's [training].breach_threshold, else {BREACH_THRESHOLD:g}.")
 @click.option("--policy-iterations", "policy_maxiter", type=int, default=40, show_default=True, help="L-BFGS-B iterations per training.")
 @click.option("--policy-seconds", type=click.FloatRange(min=0.0), default=None,
               help="Wall-clock cap on each training's policy optimisation; 0: iterations only, so that a SIL "
@@ -172,7 +173,7 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
 @one_line_errors
 def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: int, max_episodes: int, n_random: int, explore: str | None,
                      policy_init: str | None,
-                     stop_on_success: bool, breach_threshold: float, policy_maxiter: int, policy_seconds: float | None,
+                     stop_on_success: bool, breach_threshold: float | None, policy_maxiter: int, policy_seconds: float | None,
                      limit_penalty: float | None, learn_pitch_limit_deg: float | None, warm_start: str | None, on_refusal: str,
                      policy_noise: bool, envelope_file: Path | None, yes: bool) -> None:
     """Learn SCENARIO's controller with PILCO: explore, then train and dive, side by side with PID."""
@@ -184,6 +185,8 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
     warm_start = warm_start or recipe.warm_start
     if limit_penalty is None:
         limit_penalty = recipe.limit_penalty if recipe.limit_penalty is not None else LIMIT_PENALTY
+    if breach_threshold is None:
+        breach_threshold = recipe.breach_threshold if recipe.breach_threshold is not None else BREACH_THRESHOLD
     if policy_init == "pid" and spec.policy_kind != "linear":
         raise click.UsageError(f"--policy-init pid fits a linear policy; {scenario.name}'s policy is {spec.policy_kind}")
     run_dir = run_dir or Path("runs") / f"{scenario.name}-s{seed}"

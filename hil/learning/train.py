@@ -77,6 +77,9 @@ MIN_PENALISED_BUDGET_S = 15.0
 """The penalised re-optimisation gets what is left of the budget, but at least this, s."""
 
 
+BREACH_THRESHOLD = 0.2
+"""Predicted breach probability above which a campaign's policy is penalised, then refused (``hil
+campaign``'s default when the scenario sets none)."""
 LIMIT_PENALTY = 5.0
 """Per-step weight of the predicted probability of leaving the envelope's limits, in every policy
 optimisation: a step surely outside costs as much as five steps at the cost's maximum. Without it

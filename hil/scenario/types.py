@@ -87,6 +87,8 @@ class TrainingSpec:
         limit_penalty: per-step weight of the predicted breach probability (None: the CLI's default).
         warm_start: each optimisation starts from the "last" policy or the "best" flown so far.
         policy_init: the first linear policy, a "random" draw or a fit of the "pid" baseline's commands.
+        breach_threshold: predicted breach probability above which a policy is penalised, then
+            refused (None: the CLI's default).
     """
 
     duration_s: float
@@ -95,6 +97,7 @@ class TrainingSpec:
     limit_penalty: float | None = None
     warm_start: str = "last"
     policy_init: str = "random"
+    breach_threshold: float | None = None
 
 
 @dataclass(frozen=True)

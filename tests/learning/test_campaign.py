@@ -9,6 +9,7 @@ from pathlib import Path
 from click.testing import CliRunner
 
 from hil.cli import main
+from hil.learning.train import BREACH_THRESHOLD
 from hil.logs import read_episode
 from hil.pilco.policy_file import load_policy
 
@@ -167,6 +168,7 @@ def test_the_scenario_file_sets_the_campaign_recipe_and_the_command_line_overrid
     _campaign(scenario, other, 1, "--explore", "random", "--limit-penalty", "3")
     doc = json.loads((other / "campaign.json").read_text())
     assert doc["episodes"][0]["controller"] == "random" and doc["settings"]["limit_penalty"] == 3.0
+    assert doc["settings"]["breach_threshold"] == BREACH_THRESHOLD, "set by neither: the default"
     rbf = tmp_path / "depth-rbf.toml"
     rbf.write_text(scenario.read_text().replace('policy_kind = "linear"', 'policy_kind = "rbf"')
                    .replace("channels =", "# channels ="))
