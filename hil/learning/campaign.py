@@ -258,19 +258,20 @@ class Campaign:
         self.hooks.on_stage(f"training policy {iteration}")
         data, infos = run_dataset(sorted(self.state.root.glob("episodes/*.mcap")), self.spec)
         starts = np.array([i.states[0] for i in infos if len(i.states)])
+        pid_log = self.state.path("tests", "pid.mcap")
+        pid_head = run_dataset([pid_log], self.spec, head=PID_MODEL_HORIZONS * self.spec.horizon) if pid_log.exists() else None
         if self.settings.get("model_data", "all") == "all":
             # The learned policies' test dives are real transitions too, and the only ones from the
             # cruise regime (the 12-20 s training window starts slow): the dynamics model learns from
             # them, a training horizon's worth of each, so that they do not drown the learning dives.
             parts = [run_dataset(sorted(self.state.root.glob("tests/*-policy.mcap")), self.spec,
                                  max_per_log=self.spec.horizon)]
-            pid_log = self.state.path("tests", "pid.mcap")
-            if pid_log.exists():
+            if pid_head is not None:
                 # The PID baseline is a real dive of the same vehicle, the only one that leaves the
                 # surface and reaches cruise before any policy does: its first two training horizons
                 # (start, dive, acceleration) teach the model how the fins act at speed. The policy
-                # is still found by PILCO alone; the PID's gains are nowhere in it.
-                parts.append(run_dataset([pid_log], self.spec, head=PID_MODEL_HORIZONS * self.spec.horizon))
+                # is found by PILCO (its gains enter only with policy_init = "pid", below).
+                parts.append(pid_head)
             for more, more_infos in parts:
                 data = tuple(np.concatenate([a, b]) for a, b in zip(data, more))  # type: ignore[assignment]
                 infos += more_infos
@@ -280,11 +281,10 @@ class Campaign:
         previous_gp = _or_latest(self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz")
         used = [f"{i.path.name}: {i.note}" for i in infos]
         imitate = None
-        pid_log = self.state.path("tests", "pid.mcap")
-        if self.settings.get("policy_init") == "pid" and not previous.exists() and pid_log.exists():
+        if self.settings.get("policy_init") == "pid" and not previous.exists() and pid_head is not None:
             # The first policy starts from a linear fit of the PID baseline's commands at the start
             # of its dive (the same transitions the model learns from), not from a random draw.
-            (pid_x, pid_u, _), _ = run_dataset([pid_log], self.spec, head=PID_MODEL_HORIZONS * self.spec.horizon)
+            (pid_x, pid_u, _), _ = pid_head
             imitate = (pid_x, pid_u)
         stop = asyncio.Event()
         watcher = asyncio.create_task(self.flyer.watch_health(stop, self.state.path("link-health.jsonl")))

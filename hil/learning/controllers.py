@@ -219,8 +219,7 @@ class PerturbedBaselineController(FeatureController):
 
     def __call__(self, t: float, state: NavState) -> ActuatorCommand:
         """The baseline's command, normalised, perturbed and mapped back to a command."""
-        cmd = self.baseline(t, state)
-        self._base_action = self.spec.actions.from_columns({n: np.array([getattr(cmd, n)]) for n in self.spec.actions.names})[0]
+        self._base_action = self.spec.actions.from_command(self.baseline(t, state))
         out = super().__call__(t, state)
         self._internals.update({f"base.{n}": float(v) for n, v in zip(self.spec.actions.names, self._base_action)})
         return out

@@ -40,7 +40,10 @@ class ActionMap:
 
     def neutral(self) -> np.ndarray:
         """The normalised actions of the neutral command (propeller off, fins centred)."""
-        cmd = ActuatorCommand.neutral()
+        return self.from_command(ActuatorCommand.neutral())
+
+    def from_command(self, cmd: ActuatorCommand) -> np.ndarray:
+        """Normalised actions (F,) of one actuator command."""
         return self.from_columns({n: np.array([getattr(cmd, n)]) for n in self.names})[0]
 
     def from_columns(self, columns: dict[str, np.ndarray]) -> np.ndarray:
