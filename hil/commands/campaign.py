@@ -264,7 +264,7 @@ def train_command(run_dir: Path, envelope_file: Path | None) -> None:
 
     campaign = Campaign(state, spec, _NoFlyer(settings["link"], scenario, envelope), CampaignHooks(),
                         envelope_pitch_rad=envelope.max_pitch_rad, envelope_depth_m=envelope.hard_max_depth_m)
-    report = run_stoppable(campaign.train_next())
+    report = run_stoppable(campaign.train_next(), left="the training was dropped, no policy written")
     if report is None:
         raise click.ClickException(f"{state.trainings[-1]['failed']}; see {run_dir / 'reports'}")
     training = state.trainings[-1]

@@ -20,16 +20,22 @@ T = TypeVar("T")
 STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGTERM, signal.SIGHUP)
 
 
-class Stopped(click.ClickException):
-    """The run was ended by a stop signal, after its episode ended safe; exits with 128 + signal."""
+DIVE_STOPPED = "safe state commanded, disarmed, log closed"
+"""What a stopped dive (or campaign) leaves behind."""
 
-    def __init__(self, sig: signal.Signals) -> None:
-        super().__init__(f"stopped by {sig.name}, as on Ctrl-C: safe state commanded, disarmed, log closed")
+
+class Stopped(click.ClickException):
+    """The run was ended by a stop signal, after it ended safe; exits with 128 + signal."""
+
+    def __init__(self, sig: signal.Signals, left: str = DIVE_STOPPED) -> None:
+        super().__init__(f"stopped by {sig.name}, as on Ctrl-C: {left}")
         self.exit_code = 128 + int(sig)
 
 
-def run_stoppable(main: Coroutine[Any, Any, T]) -> T:
+def run_stoppable(main: Coroutine[Any, Any, T], left: str = DIVE_STOPPED) -> T:
     """``asyncio.run(main)``, with SIGTERM and SIGHUP cancelling ``main`` like Ctrl-C.
+
+    ``left``: what a stop leaves behind, for the message (a dive's safe state by default).
 
     A second stop signal takes its default action (the process ends at once; a dive's log is then
     left for ``hil recover``). A signal that the process inherited as ignored (``nohup`` ignores
@@ -69,5 +75,5 @@ def run_stoppable(main: Coroutine[Any, Any, T]) -> T:
         return asyncio.run(guarded())
     except asyncio.CancelledError:
         if received:
-            raise Stopped(received[0]) from None
+            raise Stopped(received[0], left) from None
         raise

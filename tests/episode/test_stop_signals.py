@@ -42,8 +42,15 @@ def test_a_stop_signal_cancels_the_coroutine_and_says_so(sig: signal.Signals) ->
         run_stoppable(_signalled_dive(sig, cleanup))
     assert cleanup == ["safe state commanded"]
     assert err.value.exit_code == 128 + int(sig)
-    assert sig.name in err.value.message
+    assert sig.name in err.value.message and "disarmed" in err.value.message
     assert signal.getsignal(sig) is signal.SIG_DFL, "the handler is removed with the loop"
+
+
+def test_a_stopped_command_that_is_not_a_dive_says_what_it_left() -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    with pytest.raises(Stopped) as err:
+        run_stoppable(_signalled_dive(signal.SIGTERM, []), left="the training was dropped, no policy written")
+    assert err.value.message.endswith("as on Ctrl-C: the training was dropped, no policy written")
 
 
 def test_an_inherited_ignore_stays_ignored() -> None:
