@@ -146,6 +146,9 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
               help="The first (linear) policy: a random draw (the paper's), or a least-squares fit of the PID "
                    "baseline's commands at the start of its dive; PILCO optimises it from there. "
                    "Default: the scenario's [training].policy_init.")
+@click.option("--revive-saturated/--no-revive-saturated", default=False, show_default=True,
+              help="Before each policy optimisation, redraw a (clipped-sine linear) action that is saturated on one "
+                   "side for every state in the data: there it gets no gradient and would never come back.")
 @click.option("--stop-on-success/--all-episodes", default=False, show_default=True)
 @click.option("--breach-threshold", type=float, default=None,
               help="Predicted breach probability above which a policy is penalised, then refused. "
@@ -172,7 +175,7 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
 @click.option("--yes", is_flag=True, help="Do not ask before each dive (SIL, CI).")
 @one_line_errors
 def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: int, max_episodes: int, n_random: int, explore: str | None,
-                     policy_init: str | None,
+                     policy_init: str | None, revive_saturated: bool,
                      stop_on_success: bool, breach_threshold: float | None, policy_maxiter: int, policy_seconds: float | None,
                      limit_penalty: float | None, learn_pitch_limit_deg: float | None, warm_start: str | None, on_refusal: str,
                      policy_noise: bool, envelope_file: Path | None, yes: bool) -> None:
@@ -199,6 +202,7 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
     source = Path(scenario_name)
     settings = {"scenario": scenario.name, "scenario_file": str(source.resolve()) if source.is_file() else scenario_name,
                 "seed": seed, "link": url, "max_episodes": max_episodes, "n_random": n_random, "explore": explore, "policy_init": policy_init,
+                "revive_saturated": revive_saturated,
                 "stop_on_success": stop_on_success, "breach_threshold": breach_threshold, "policy_maxiter": policy_maxiter,
                 "policy_seconds": policy_seconds, "limit_penalty": limit_penalty,
                 "learn_pitch_limit_deg": learn_pitch_limit_deg,

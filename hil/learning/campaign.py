@@ -297,7 +297,7 @@ class Campaign:
                 policy_seconds=self.settings.get("policy_seconds", POLICY_TIME_BUDGET_S),
                 limit_penalty=self.settings.get("limit_penalty", LIMIT_PENALTY),
                 obs_noise=measurement_noise(infos) if self.settings.get("policy_noise", True) else None,
-                imitate=imitate,
+                imitate=imitate, revive_saturated=bool(self.settings.get("revive_saturated", False)),
             )  # fmt: skip
         except NumericalError as exc:
             # A numerical failure loses nothing: it is recorded as a refused training (no policy),

@@ -101,7 +101,8 @@ PENALISED_WEIGHT = 20.0
 def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, *, seed: int,
                  policy_maxiter: int = 40, n_centres: int = 10,
                  limits: list[BreachLimit] | None = None, limit_weight: float = 0.0,
-                 time_budget_s: float | None = POLICY_TIME_BUDGET_S, obs_noise: np.ndarray | None = None) -> PilcoConfig:
+                 time_budget_s: float | None = POLICY_TIME_BUDGET_S, obs_noise: np.ndarray | None = None,
+                 revive_saturated: bool = False) -> PilcoConfig:
     """The PILCO settings for a scenario (sparse above the scenario's limit; limits penalised if weighted;
     ``obs_noise``: (D,) variance of the noise on the state the policy acts on)."""
     return PilcoConfig(
@@ -113,7 +114,7 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         policy_inputs=spec.policy_inputs, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres, policy_maxiter=policy_maxiter, seed=seed,
         policy_time_budget=time_budget_s, policy_restarts=POLICY_RESTARTS, linear_bias_limit=spec.bias_limit,
         obs_noise=obs_noise, noise_gain_limit=NOISE_GAIN_LIMIT, policy_squash=spec.policy_squash,
-        linear_mask=None if spec.policy_mask is None else np.array(spec.policy_mask, bool),
+        linear_mask=None if spec.policy_mask is None else np.array(spec.policy_mask, bool), revive_saturated=revive_saturated,
         gp=GPFitConfig(restarts=1, sparse_threshold=spec.sparse_limit, n_inducing=min(spec.n_inducing, spec.sparse_limit), seed=seed),
     )  # fmt: skip
 
@@ -168,6 +169,7 @@ def train_policy(
     limit_penalty: float = LIMIT_PENALTY,
     obs_noise: np.ndarray | None = None,
     imitate: tuple[np.ndarray, np.ndarray] | None = None,
+    revive_saturated: bool = False,
 ) -> tuple[PilcoLearner, TrainReport]:
     """Fit the GP on all transitions, optimise the policy (warm start), predict cost and breach risk.
 
@@ -181,6 +183,8 @@ def train_policy(
     measurement noise on the policy's inputs, in every rollout (e.g. ``dataset.measurement_noise``).
     ``imitate``: (states, normalised actions) of a demonstration; without ``previous_params`` the
     (linear) policy starts from their least-squares fit instead of a random draw.
+    ``revive_saturated``: redraw the actions saturated on one side over all the data before each
+    optimisation (``PilcoConfig.revive_saturated``).
 
     Raises:
         DatasetError, NumericalError: from the PILCO library (too little data, numerical failure).
@@ -190,7 +194,8 @@ def train_policy(
         return _train_policy(spec, data, starts, seed=seed, previous_params=previous_params,
                              previous_hyper=previous_hyper, limits=limits, breach_threshold=breach_threshold,
                              policy_maxiter=policy_maxiter, policy_seconds=policy_seconds,
-                             limit_penalty=limit_penalty, obs_noise=obs_noise, imitate=imitate)
+                             limit_penalty=limit_penalty, obs_noise=obs_noise, imitate=imitate,
+                             revive_saturated=revive_saturated)
 
 
 def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.ndarray], starts: np.ndarray, *,
@@ -198,7 +203,8 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
                   limits: list[BreachLimit] | None, breach_threshold: float,
                   policy_maxiter: int, policy_seconds: float, limit_penalty: float,
                   obs_noise: np.ndarray | None,
-                  imitate: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[PilcoLearner, TrainReport]:
+                  imitate: tuple[np.ndarray, np.ndarray] | None = None,
+                  revive_saturated: bool = False) -> tuple[PilcoLearner, TrainReport]:
     t_start = time.perf_counter()
     x, u, x_next = data
     notes: list[str] = []
@@ -206,7 +212,7 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
     budget = policy_seconds if policy_seconds > 0 else None
     learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
                                         limits=limits, limit_weight=limit_penalty, time_budget_s=budget,
-                                        obs_noise=obs_noise))
+                                        obs_noise=obs_noise, revive_saturated=revive_saturated))
     full = Dataset(spec.state_dim, spec.action_dim)
     full.add_transitions(x, u, x_next)
     learner.dataset = full
@@ -239,6 +245,9 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         notes.append(f"policy started from a least-squares fit of {len(imitate[0])} demonstrated actions")
     t_opt = time.perf_counter()
     res = learner.improve_policy()
+    if learner.revived:
+        notes.append(f"actions {', '.join(spec.actions.names[f] for f in learner.revived)} were saturated on one "
+                     "side for every state in the data: redrawn before the optimisation")
     predicted = learner.predict()
     p_breach, per = breach_probability(predicted, limits or [])
     penalised = refused = False

@@ -49,6 +49,10 @@ class PilcoConfig:
             (the GP's mean is smooth in the action), and in flight they cost speed.
         linear_mask: (F, Dp) booleans, the linear policy's gains allowed to be non-zero (None: all),
             e.g. one control channel per action, as an autopilot's loops are.
+        revive_saturated: before each improvement, a linear policy's action whose pre-squash output
+            lies beyond the clipped sine's peak, on one side, for every state in the data is redrawn
+            (``PilcoLearner.revive_saturated``): the squash is flat there, and the optimiser gets no
+            gradient that could bring it back.
         pad_step: support points are padded to a multiple of this (one compile per bucket).
     """
 
@@ -80,6 +84,7 @@ class PilcoConfig:
     obs_noise: Any = None
     noise_gain_limit: float | None = None
     linear_mask: Any = None
+    revive_saturated: bool = False
     pad_step: int = 64
     seed: int = 0
 

@@ -95,6 +95,7 @@ class PilcoLearner:
         if (self.dataset.state_dim, self.dataset.action_dim) != (config.state_dim, config.action_dim):
             raise ConfigError("dataset dimensions differ from the config")
         self.rng = np.random.default_rng(config.seed)
+        self.revived: list[int] = []  # actions redrawn by the last improve_policy (revive_saturated)
         dp = self.spec.policy_input_dim
         if config.policy_kind == "rbf":
             self.policy: RBFPolicy | LinearPolicy = RBFPolicy(
@@ -262,6 +263,26 @@ class PilcoLearner:
             flat = np.clip(flat, *bounds)
         self.params = self.policy.unflatten(flat)
 
+    def revive_saturated(self) -> list[int]:
+        """Redraw the actions of a clipped-sine linear policy that are saturated on one side for
+        every state in the data (pre-squash output all >= pi/2 or all <= -pi/2).
+
+        Returns:
+            The indices of the actions redrawn (none without data or for other policies).
+        """
+        if not isinstance(self.policy, LinearPolicy) or self.config.policy_squash != "sin_clip" or len(self.dataset) == 0:
+            return []
+        z = augment(self.dataset.states, self.spec.angle_indices)[:, list(self.spec.policy_inputs)]  # type: ignore[arg-type]
+        weights, bias = np.array(self.params["weights"], float), np.array(self.params["bias"], float)
+        u0 = z @ weights.T + bias
+        peak = np.pi / 2 - 1e-9  # a bias held at its bound of exactly pi/2 counts
+        dead = [f for f in range(self.policy.action_dim) if np.all(u0[:, f] >= peak) or np.all(u0[:, f] <= -peak)]
+        if dead:
+            fresh = self._draw_params()
+            weights[dead], bias[dead] = np.asarray(fresh["weights"])[dead], np.asarray(fresh["bias"])[dead]
+            self.params = {"weights": weights, "bias": bias}
+        return dead
+
     def screen_restarts(self) -> tuple[int, float]:
         """Score ``policy_restarts`` random draws and the current parameters; keep the best.
 
@@ -286,6 +307,7 @@ class PilcoLearner:
         """
         t0 = time.perf_counter()
         self.params = self._masked(self.params)
+        self.revived = self.revive_saturated() if self.config.revive_saturated else []
         if self.config.policy_restarts > 0:
             self.screen_restarts()
         budget = self.config.policy_time_budget

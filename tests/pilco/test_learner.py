@@ -263,3 +263,26 @@ def test_imitate_recovers_a_demonstrated_linear_policy_within_mask_and_bounds() 
         learner.imitate(states[:, :1], demo)
     with pytest.raises(ConfigError, match="linear"):
         PilcoLearner(replace(_config(), policy_kind="rbf", n_centres=5), dataset=ds).imitate(states, demo)
+
+
+def test_a_channel_saturated_over_all_the_data_is_redrawn_and_one_that_is_not_stays() -> None:
+    """With the clipped sine a pre-squash output beyond pi/2 for every state has no gradient: the
+    optimiser left such a bias where it was; ``revive_saturated`` redraws it and learns again."""
+    ds = _two_random_episodes(6, 7)
+    cfg = replace(_config(), policy_squash="sin_clip")
+    stuck = {"weights": np.array([[0.0, 0.0]]), "bias": np.array([-np.pi / 2])}  # full action, held at its bound
+    frozen = PilcoLearner(cfg, dataset=ds)
+    frozen.params = {k: v.copy() for k, v in stuck.items()}
+    frozen.fit_model()
+    frozen.improve_policy()
+    assert frozen.revived == [] and np.allclose(frozen.params["weights"], 0.0), "no gradient: nothing moved"
+    assert frozen.params["bias"][0] == pytest.approx(-np.pi / 2, abs=1e-9)
+    revived = PilcoLearner(replace(cfg, revive_saturated=True), dataset=ds)
+    revived.params = {"weights": np.array([[-40.0, 0.0]]), "bias": np.array([-np.pi / 2])}
+    revived.fit_model()
+    assert revived.revive_saturated() == [], "a steep gain that crosses the peak on some states is not dead"
+    revived.params = {k: v.copy() for k, v in stuck.items()}
+    revived.improve_policy()
+    assert revived.revived == [0]
+    stuck_cost, revived_cost = frozen.expected_return()[0], revived.expected_return()[0]
+    assert revived_cost < stuck_cost - 1.0, (revived_cost, stuck_cost)  # the full push away from the target undone
