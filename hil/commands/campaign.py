@@ -148,7 +148,7 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
                    "Default: the scenario's [training].policy_init.")
 @click.option("--revive-saturated/--no-revive-saturated", default=False, show_default=True,
               help="Before each policy optimisation, redraw a (clipped-sine linear) action that is saturated on one "
-                   "side for every state in the data: there it gets no gradient and would never come back.")
+                   "side along the whole predicted rollout: there it gets no gradient and would never come back.")
 @click.option("--stop-on-success/--all-episodes", default=False, show_default=True)
 @click.option("--breach-threshold", type=float, default=None,
               help="Predicted breach probability above which a policy is penalised, then refused. "

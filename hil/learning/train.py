@@ -183,8 +183,8 @@ def train_policy(
     measurement noise on the policy's inputs, in every rollout (e.g. ``dataset.measurement_noise``).
     ``imitate``: (states, normalised actions) of a demonstration; without ``previous_params`` the
     (linear) policy starts from their least-squares fit instead of a random draw.
-    ``revive_saturated``: redraw the actions saturated on one side over all the data before each
-    optimisation (``PilcoConfig.revive_saturated``).
+    ``revive_saturated``: before each optimisation, redraw the actions saturated on one side along
+    the whole predicted rollout (``PilcoConfig.revive_saturated``).
 
     Raises:
         DatasetError, NumericalError: from the PILCO library (too little data, numerical failure).
@@ -247,7 +247,7 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
     res = learner.improve_policy()
     if learner.revived:
         notes.append(f"actions {', '.join(spec.actions.names[f] for f in learner.revived)} were saturated on one "
-                     "side for every state in the data: redrawn before the optimisation")
+                     "side along the whole predicted rollout: redrawn before the optimisation")
     predicted = learner.predict()
     p_breach, per = breach_probability(predicted, limits or [])
     penalised = refused = False

@@ -50,7 +50,7 @@ class PilcoConfig:
         linear_mask: (F, Dp) booleans, the linear policy's gains allowed to be non-zero (None: all),
             e.g. one control channel per action, as an autopilot's loops are.
         revive_saturated: before each improvement, a linear policy's action whose pre-squash output
-            lies beyond the clipped sine's peak, on one side, for every state in the data is redrawn
+            lies beyond the clipped sine's peak, on one side, all along the predicted rollout is redrawn
             (``PilcoLearner.revive_saturated``): the squash is flat there, and the optimiser gets no
             gradient that could bring it back.
         pad_step: support points are padded to a multiple of this (one compile per bucket).

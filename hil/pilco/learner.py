@@ -264,15 +264,17 @@ class PilcoLearner:
         self.params = self.policy.unflatten(flat)
 
     def revive_saturated(self) -> list[int]:
-        """Redraw the actions of a clipped-sine linear policy that are saturated on one side for
-        every state in the data (pre-squash output all >= pi/2 or all <= -pi/2).
+        """Redraw the actions of a clipped-sine linear policy that are saturated on one side over
+        the whole predicted rollout (pre-squash output at the start and at every predicted state
+        mean all >= pi/2 or all <= -pi/2). Needs a fitted model.
 
         Returns:
-            The indices of the actions redrawn (none without data or for other policies).
+            The indices of the actions redrawn (none for other policies).
         """
-        if not isinstance(self.policy, LinearPolicy) or self.config.policy_squash != "sin_clip" or len(self.dataset) == 0:
+        if not isinstance(self.policy, LinearPolicy) or self.config.policy_squash != "sin_clip" or self.model is None:
             return []
-        z = augment(self.dataset.states, self.spec.angle_indices)[:, list(self.spec.policy_inputs)]  # type: ignore[arg-type]
+        means = np.vstack([np.asarray(self.config.init_mean, float)[None], np.asarray(self.predict()["state_mean"], float)])
+        z = augment(means, self.spec.angle_indices)[:, list(self.spec.policy_inputs)]  # type: ignore[arg-type]
         weights, bias = np.array(self.params["weights"], float), np.array(self.params["bias"], float)
         u0 = z @ weights.T + bias
         peak = np.pi / 2 - 1e-9  # a bias held at its bound of exactly pi/2 counts

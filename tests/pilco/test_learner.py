@@ -266,8 +266,8 @@ def test_imitate_recovers_a_demonstrated_linear_policy_within_mask_and_bounds() 
 
 
 def test_a_channel_saturated_over_all_the_data_is_redrawn_and_one_that_is_not_stays() -> None:
-    """With the clipped sine a pre-squash output beyond pi/2 for every state has no gradient: the
-    optimiser left such a bias where it was; ``revive_saturated`` redraws it and learns again."""
+    """With the clipped sine a pre-squash output beyond pi/2 all along the rollout has no gradient:
+    the optimiser left such a bias where it was; ``revive_saturated`` redraws it and learns again."""
     ds = _two_random_episodes(6, 7)
     cfg = replace(_config(), policy_squash="sin_clip")
     stuck = {"weights": np.array([[0.0, 0.0]]), "bias": np.array([-np.pi / 2])}  # full action, held at its bound
