@@ -15,9 +15,13 @@ from hil.pilco.policy_file import load_policy
 
 
 def _short_waypoint(tmp_path: Path) -> Path:
-    # The paper's waypoint task with a 4 s training window, so one training takes seconds.
+    # The paper's waypoint task with a 4 s training window, so one training takes seconds, and the
+    # paper's random exploration and PILCO's warm start from the last policy (the shipped recipe
+    # has its own test below).
     text = resources.files("hil.scenarios").joinpath("waypoint.toml").read_text()
-    text = text.replace("duration_s = 12.0", "duration_s = 4.0")
+    assert 'exploration = "pid"' in text and 'warm_start = "best"' in text
+    text = (text.replace("duration_s = 12.0", "duration_s = 4.0").replace('exploration = "pid"', 'exploration = "random"')
+            .replace('warm_start = "best"', 'warm_start = "last"'))
     path = tmp_path / "waypoint-short.toml"
     path.write_text(text)
     return path
