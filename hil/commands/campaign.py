@@ -146,9 +146,10 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
               help="The first (linear) policy: a random draw (the paper's), or a least-squares fit of the PID "
                    "baseline's commands at the start of its dive; PILCO optimises it from there. "
                    "Default: the scenario's [training].policy_init.")
-@click.option("--revive-saturated/--no-revive-saturated", default=False, show_default=True,
+@click.option("--revive-saturated/--no-revive-saturated", default=None,
               help="Before each policy optimisation, redraw a (clipped-sine linear) action that is saturated on one "
-                   "side along the whole predicted rollout: there it gets no gradient and would never come back.")
+                   "side along the whole predicted rollout: there it gets no gradient and would never come back. "
+                   "Default: the scenario's [training].revive_saturated.")
 @click.option("--stop-on-success/--all-episodes", default=False, show_default=True)
 @click.option("--breach-threshold", type=float, default=None,
               help="Predicted breach probability above which a policy is penalised, then refused. "
@@ -175,7 +176,7 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
 @click.option("--yes", is_flag=True, help="Do not ask before each dive (SIL, CI).")
 @one_line_errors
 def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: int, max_episodes: int, n_random: int, explore: str | None,
-                     policy_init: str | None, revive_saturated: bool,
+                     policy_init: str | None, revive_saturated: bool | None,
                      stop_on_success: bool, breach_threshold: float | None, policy_maxiter: int, policy_seconds: float | None,
                      limit_penalty: float | None, learn_pitch_limit_deg: float | None, warm_start: str | None, on_refusal: str,
                      policy_noise: bool, envelope_file: Path | None, yes: bool) -> None:
@@ -186,6 +187,7 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
     explore = explore or recipe.exploration
     policy_init = policy_init or recipe.policy_init
     warm_start = warm_start or recipe.warm_start
+    revive_saturated = recipe.revive_saturated if revive_saturated is None else revive_saturated
     if limit_penalty is None:
         limit_penalty = recipe.limit_penalty if recipe.limit_penalty is not None else LIMIT_PENALTY
     if breach_threshold is None:

@@ -85,6 +85,12 @@ class _Section:
             raise self.fail(key, f"must be one of {', '.join(choices)}; got {value!r}")
         return value
 
+    def flag(self, key: str, default: Any = _MISSING) -> bool:
+        value = self.raw(key, default)
+        if not isinstance(value, bool):
+            raise self.fail(key, f"expected true or false, got {type(value).__name__} {value!r}")
+        return value
+
     def integer(self, key: str, *, lo: int = 1, default: Any = _MISSING) -> int:
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int):

@@ -71,6 +71,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
         warm_start=train.text("warm_start", "last", choices=("last", "best")),
         policy_init=train.text("policy_init", "random", choices=("random", "pid")),
         breach_threshold=train.num("breach_threshold", None, lo=0.0),
+        revive_saturated=train.flag("revive_saturated", False),
     )  # fmt: skip
     train.close()
     envelope = _read_envelope(top.sub("envelope"))  # type: ignore[arg-type]

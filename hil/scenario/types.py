@@ -89,6 +89,7 @@ class TrainingSpec:
         policy_init: the first linear policy, a "random" draw or a fit of the "pid" baseline's commands.
         breach_threshold: predicted breach probability above which a policy is penalised, then
             refused (None: the CLI's default).
+        revive_saturated: redraw a linear action saturated all along the predicted rollout.
     """
 
     duration_s: float
@@ -98,6 +99,7 @@ class TrainingSpec:
     warm_start: str = "last"
     policy_init: str = "random"
     breach_threshold: float | None = None
+    revive_saturated: bool = False
 
 
 @dataclass(frozen=True)

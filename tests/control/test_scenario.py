@@ -142,6 +142,7 @@ BROKEN = [
     ("depth", "training.warm_start", "first", r"warm_start: must be one of last, best"),
     ("waypoint", "training.policy_init", 1, r"policy_init: expected a string"),
     ("path", "training.breach_threshold", "high", r"breach_threshold: expected a number"),
+    ("depth", "training.revive_saturated", "yes", r"revive_saturated: expected true or false"),
     ("waypoint", "envelope.geofence_min_m", [200.0, -50.0, -1.0], r"geofence_min_m: must be below"),
     ("waypoint", "controller.fin_limit_deg", 35.0, r"fin_limit_deg: exceeds the protocol's 30 deg"),
     ("waypoint", "controller.loops.speed.out_min", 4000.0,

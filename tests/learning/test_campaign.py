@@ -10,6 +10,7 @@ from click.testing import CliRunner
 
 from hil.cli import main
 from hil.learning.train import BREACH_THRESHOLD
+from hil.scenario import load_scenario
 from hil.logs import read_episode
 from hil.pilco.policy_file import load_policy
 
@@ -173,6 +174,7 @@ def test_the_scenario_file_sets_the_campaign_recipe_and_the_command_line_overrid
     doc = json.loads((other / "campaign.json").read_text())
     assert doc["episodes"][0]["controller"] == "random" and doc["settings"]["limit_penalty"] == 3.0
     assert doc["settings"]["breach_threshold"] == BREACH_THRESHOLD, "set by neither: the default"
+    assert doc["settings"]["revive_saturated"] is load_scenario(str(scenario)).training.revive_saturated
     rbf = tmp_path / "depth-rbf.toml"
     rbf.write_text(scenario.read_text().replace('policy_kind = "linear"', 'policy_kind = "rbf"')
                    .replace("channels =", "# channels ="))
