@@ -56,7 +56,7 @@ _EXPORTS = {
     "PilcoConfig": "config",
     "PilcoLearner": "learner",
     "Environment": "learner",
-    "run_pilco": "learner",
+    "run_pilco": "trials",
     "TrialRecord": "learner",
 }
 

@@ -10,7 +10,7 @@
         states, actions = learner.collect(env)  # with the new policy
     learner.save_policy("policy.json")
 
-or ``run_pilco(env, cfg, n_trials=10)``. Without an environment, fill ``learner.dataset`` with
+or ``hil.pilco.trials.run_pilco(env, cfg, n_trials=10)``. Without an environment, fill ``learner.dataset`` with
 recorded transitions (``add_episode`` / ``add_transitions``, states already in the policy's state
 vector) and call ``fit_model`` / ``improve_policy`` / ``save_policy``. ``cost_weights`` live in
 ``z = [x, sin x_a, cos x_a]`` (just x without angle states).
@@ -19,7 +19,6 @@ vector) and call ``fit_model`` / ``improve_policy`` / ``save_policy``. ``cost_we
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -33,6 +32,7 @@ from hil.pilco.errors import ConfigError
 from hil.pilco.gp import GPModel, fit_gp
 from hil.pilco.kernels import se_ard
 from hil.pilco.linalg import JITTER
+from hil.pilco.linear_fit import fit_linear, saturated_actions
 from hil.pilco.moments import augment_moments
 from hil.pilco.optimise import (
     PolicyOptResult,
@@ -218,22 +218,30 @@ class PilcoLearner:
                 params["bias"] = np.clip(np.asarray(params["bias"], float), low, high)
         return params
 
+    def _mask(self) -> np.ndarray:
+        """The linear policy's (F, Dp) ``linear_mask`` (all True without one)."""
+        shape = (self.policy.action_dim, self.policy.input_dim)
+        mask = np.ones(shape, bool) if self.config.linear_mask is None else np.asarray(self.config.linear_mask, bool)
+        if mask.shape != shape:
+            raise ConfigError(f"linear_mask has shape {mask.shape}, expected {shape}")
+        return mask
+
     def _masked(self, params: Params) -> Params:
         """The linear policy's parameters with the gains outside ``linear_mask`` set to zero."""
         if self.config.linear_mask is None or not isinstance(self.policy, LinearPolicy):
             return params
-        mask = np.asarray(self.config.linear_mask, bool)
-        if mask.shape != (self.policy.action_dim, self.policy.input_dim):
-            raise ConfigError(f"linear_mask has shape {mask.shape}, expected {(self.policy.action_dim, self.policy.input_dim)}")
-        return {**params, "weights": np.where(mask, np.asarray(params["weights"], float), 0.0)}
+        return {**params, "weights": np.where(self._mask(), np.asarray(params["weights"], float), 0.0)}
+
+    def _features(self, states: np.ndarray) -> np.ndarray:
+        """The policy's inputs z[policy_inputs] for states (N, D), z = [x, sin x_a, cos x_a]."""
+        return augment(states, self.spec.angle_indices)[:, list(self.spec.policy_inputs)]  # type: ignore[arg-type]
 
     def imitate(self, states: np.ndarray, actions: np.ndarray) -> None:
         """Set the linear policy to the least-squares fit of (state, action) pairs, e.g. a
         demonstration, as the start of the next optimisation.
 
-        The pre-squash targets are ``arcsin(a / u_max)`` (actions within 0.1 % of the limit count as
-        at it); each action uses only its ``linear_mask`` inputs; the fit is then clipped into the
-        optimiser's bounds (gain and bias limits).
+        Each action uses only its ``linear_mask`` inputs (:func:`~hil.pilco.linear_fit.fit_linear`);
+        the fit is then clipped into the optimiser's bounds (gain and bias limits).
 
         Args:
             states: (N, D) states, as the dataset holds them.
@@ -248,15 +256,7 @@ class PilcoLearner:
         if states.shape[1:] != (self.config.state_dim,) or actions.shape != (len(states), self.config.action_dim):
             raise ConfigError(f"imitate needs (N, {self.config.state_dim}) states and (N, {self.config.action_dim}) "
                               f"actions, got {states.shape} and {actions.shape}")
-        z = augment(states, self.spec.angle_indices)[:, list(self.spec.policy_inputs)]  # type: ignore[arg-type]
-        target = np.arcsin(np.clip(actions / np.asarray(self.config.u_max, float), -0.999, 0.999))
-        mask = np.ones((self.policy.action_dim, self.policy.input_dim), bool) if self.config.linear_mask is None \
-            else np.asarray(self.config.linear_mask, bool)
-        weights, bias = np.zeros(mask.shape), np.zeros(self.policy.action_dim)
-        for f in range(self.policy.action_dim):
-            design = np.column_stack([z[:, mask[f]], np.ones(len(z))])
-            coef = np.linalg.lstsq(design, target[:, f], rcond=None)[0]
-            weights[f, mask[f]], bias[f] = coef[:-1], coef[-1]
+        weights, bias = fit_linear(self._features(states), actions, np.asarray(self.config.u_max, float), self._mask())
         flat = self.policy.flatten({"weights": weights, "bias": bias})
         bounds = self._bounds()
         if bounds is not None:
@@ -274,11 +274,8 @@ class PilcoLearner:
         if not isinstance(self.policy, LinearPolicy) or self.config.policy_squash != "sin_clip" or self.model is None:
             return []
         means = np.vstack([np.asarray(self.config.init_mean, float)[None], np.asarray(self.predict()["state_mean"], float)])
-        z = augment(means, self.spec.angle_indices)[:, list(self.spec.policy_inputs)]  # type: ignore[arg-type]
         weights, bias = np.array(self.params["weights"], float), np.array(self.params["bias"], float)
-        u0 = z @ weights.T + bias
-        peak = np.pi / 2 - 1e-9  # a bias held at its bound of exactly pi/2 counts
-        dead = [f for f in range(self.policy.action_dim) if np.all(u0[:, f] >= peak) or np.all(u0[:, f] <= -peak)]
+        dead = saturated_actions(self._features(means), weights, bias)
         if dead:
             fresh = self._draw_params()
             weights[dead], bias[dead] = np.asarray(fresh["weights"])[dead], np.asarray(fresh["bias"])[dead]
@@ -335,7 +332,7 @@ class PilcoLearner:
         low, high = np.full(n, -np.inf), np.full(n, np.inf)
         if self.config.linear_gain_limit is not None and len(self.dataset) >= 2:
             pin = list(self.spec.policy_inputs)  # type: ignore[arg-type]
-            scale = augment(self.dataset.states, self.spec.angle_indices)[:, pin].std(axis=0)
+            scale = self._features(self.dataset.states).std(axis=0)
             if self.config.obs_noise is not None and self.config.noise_gain_limit is not None:
                 # z = [x, sin x_a, cos x_a]; a sin/cos feature's noise is at most its angle's (|d sin x/dx| <= 1)
                 noise = np.asarray(self.config.obs_noise, float)
@@ -380,28 +377,3 @@ class PilcoLearner:
         self.history.append(rec)
         return rec
 
-
-def run_pilco(
-    env: Environment,
-    config: PilcoConfig,
-    n_trials: int,
-    *,
-    n_random: int = 1,
-    success: Callable[[np.ndarray], bool] | None = None,
-    callback: Callable[[TrialRecord], None] | None = None,
-    dataset: Dataset | None = None,
-) -> PilcoLearner:
-    """The whole loop: ``n_random`` random episodes, then up to ``n_trials`` PILCO iterations.
-
-    Stops early when ``success(states)`` is true for an episode; ``callback`` sees every trial.
-    """
-    learner = PilcoLearner(config, dataset)
-    for _ in range(n_random):
-        learner.collect(env, random=True)
-    for _ in range(n_trials):
-        rec = learner.iterate(env)
-        if callback is not None:
-            callback(rec)
-        if success is not None and rec.states is not None and success(rec.states):
-            break
-    return learner

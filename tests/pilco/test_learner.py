@@ -11,7 +11,8 @@ import pytest
 from hil.pilco.dataset import Dataset
 from hil.pilco.errors import ConfigError
 from hil.pilco.gp import GPFitConfig
-from hil.pilco.learner import PilcoConfig, PilcoLearner, run_pilco
+from hil.pilco.learner import PilcoConfig, PilcoLearner
+from hil.pilco.trials import run_pilco
 from hil.pilco.policy_file import load_policy
 
 
