@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from importlib import resources
 from pathlib import Path
 
@@ -158,7 +159,8 @@ def test_the_scenario_file_sets_the_campaign_recipe_and_the_command_line_overrid
     # the PID's commands, and a policy-init for an RBF policy is refused before anything flies.
     text = resources.files("hil.scenarios").joinpath("depth.toml").read_text()
     scenario = tmp_path / "depth-short.toml"
-    scenario.write_text(text.replace("duration_s = 12.0", "duration_s = 4.0"))
+    scenario.write_text(re.sub(r"(?m)^duration_s = [0-9.]+", "duration_s = 4.0", text, count=1))
+    assert load_scenario(str(scenario)).training.duration_s == 4.0
     run = tmp_path / "run"
     _campaign(scenario, run, 2, "--policy-init", "pid")
     doc = json.loads((run / "campaign.json").read_text())

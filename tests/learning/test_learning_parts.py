@@ -412,6 +412,12 @@ def test_perturbed_pid_exploration_stays_near_the_pid_and_excites_every_actuator
     # ...and the dive still leaves the surface like the PID's own, which random actuation does not.
     depth, pid_depth = np.asarray(log.telemetry_filtered["z"]), np.asarray(pid_log.telemetry_filtered["z"])
     assert depth[-1] > 1.5 and abs(depth[-1] - pid_depth[-1]) < 1.5, (depth[-1], pid_depth[-1])
+    # The shipped window covers the descent and the hold (docs/learning.md, "Depth's 30 s learning
+    # dive"): over its last 5 s the PID is within 0.5 m of the held depth. Over 12 s it was at 3 m.
+    assert sc.waypoints is not None and sc.waypoints.hold_depth_m is not None
+    t = np.asarray(pid_log.telemetry_filtered["t_s"])
+    late = pid_depth[t > t[-1] - 5.0]
+    assert late.size >= 20 and np.all(np.abs(late - sc.waypoints.hold_depth_m) < 0.5), late
     data = episode_data(tmp_path / "perturbed.mcap", spec, smooth=False)
     assert data.transitions >= 55, data.note
     # The model learns from the commands the envelope let through: the fins as perturbed (the
