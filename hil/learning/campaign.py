@@ -262,7 +262,7 @@ class Campaign:
         pid_head = run_dataset([pid_log], self.spec, head=PID_MODEL_HORIZONS * self.spec.horizon) if pid_log.exists() else None
         if self.settings.get("model_data", "all") == "all":
             # The learned policies' test dives are real transitions too, and the only ones from the
-            # cruise regime (the 12-20 s training window starts slow): the dynamics model learns from
+            # cruise regime (the 12-30 s training window starts slow): the dynamics model learns from
             # them, a training horizon's worth of each, so that they do not drown the learning dives.
             parts = [run_dataset(sorted(self.state.root.glob("tests/*-policy.mcap")), self.spec,
                                  max_per_log=self.spec.horizon)]
