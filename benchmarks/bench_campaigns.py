@@ -27,10 +27,6 @@ from pathlib import Path
 
 import numpy as np
 
-PAPER = {"waypoint": ("arrival_time_s", 240.2, 113.8), "depth": ("depth_rmse_m", None, None),
-         "depth3": ("depth_rmse_m", None, None), "path": ("rmse_m", 1.214, 0.89)}
-
-
 def spread(values: list[float | None]) -> str:
     """median [min, max] (n) of the values that exist."""
     v = [x for x in values if x is not None]
@@ -128,7 +124,9 @@ def main() -> None:
     print(f"{'scenario':>9} {'metric':>15} {'PID':>28} {'PILCO best tested':>28} {'best completed test':>28} "
           f"{'first success':>22} {'train s/iter':>22}  paper PID / PILCO")
     for name, rows in summaries.items():
-        metric, paper_pid, paper_pilco = PAPER[name]
+        # Each campaign's summary names its task metric and the paper's figures (the scenario's [paper]).
+        metric, paper = rows[0]["metric"], rows[0].get("paper") or {}
+        paper_pid, paper_pilco = paper.get("pid"), paper.get("pilco")
         pid = [(r.get("pid") or {}).get(metric) for r in rows]
         best = [(r.get("pilco_best") or {}).get(metric) for r in rows]
         # "best tested" falls back on a test the envelope cut short; this column never does.

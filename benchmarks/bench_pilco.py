@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from hil.learning.train import POLICY_TIME_BUDGET_S
+from hil.learning.settings import POLICY_TIME_BUDGET_S
 
 # (label, state dim E, actions F, points n, horizon H, sparse threshold, inducing m)
 # The issue's sizes (state 3-4), then the campaigns' own learning states (the paper's errors plus

@@ -17,12 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from hil.commands.compose import make_link
-from hil.control.factory import make_controller
 from hil.episode.session import run_dive
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import load_envelope, tightened_by
 from hil.scenario import load_scenario
-from hil.tasks import task_metrics
 
 PAPER = {"waypoint": "PID 240.2 s (PILCO 113.8 s)", "depth": "holds 5 m", "depth3": "holds 5 m", "path": "LOS-PID 1.214 m (PILCO 0.89 m)"}
 
@@ -31,15 +29,15 @@ def dive(name: str, seed: int, navigation: str, log_dir: Path) -> dict:
     """One PID dive; its task metrics and outcome."""
     sc = load_scenario(name)
     env = tightened_by(load_envelope(), sc.envelope)
-    ctrl = make_controller(sc, "pid")
-    duration = sc.path.duration_s if sc.path is not None else sc.envelope.max_duration_s
+    ctrl = sc.make_controller("pid")
+    duration = sc.duration_s("test")
     result = asyncio.run(run_dive(
         make_link("sil:", scenario=sc, seed=seed), ctrl, env, rate_hz=sc.control_rate_hz, duration_s=duration,
         log_path=log_dir / f"{name}-{navigation}-{seed}.mcap", metadata={"scenario": name, "seed": seed},
         nav_noise=NavNoise.uniform(sc.noise_variance), raw_navigation=navigation == "raw",
-        metrics=lambda r: task_metrics(sc, ctrl, r),
+        metrics=sc.metrics,
     ))  # fmt: skip
-    return {"outcome": result.outcome.value, "aborted": result.abort is not None, **task_metrics(sc, ctrl, result)}
+    return {"outcome": result.outcome.value, "aborted": result.abort is not None, **sc.metrics(result)}
 
 
 def stats(values: list[float]) -> str:

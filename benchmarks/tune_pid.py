@@ -25,7 +25,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from firmware_iface.messages import Telemetry
-from hil.control import make_controller
 from hil.navstate import NavState
 from hil.scenario import Scenario, load_scenario
 from sim.errors import PlantDiverged
@@ -90,10 +89,10 @@ def run(scenario: Scenario, kind: str = "pid", *, noise: bool = True, seed: int 
         eta[:3] += rng.normal(0.0, math.sqrt(scenario.start.position_variance_m2), 3)
         eta[2] = max(eta[2], 0.0)
     plant.reset(eta=eta, nu=scenario.start.nu)
-    ctl = make_controller(scenario, kind, phase)
+    ctl = scenario.make_controller(kind, phase)
     dt = scenario.dt_s
     if duration_s is None:
-        duration_s = scenario.path.duration_s if scenario.path is not None else scenario.envelope.max_duration_s
+        duration_s = scenario.duration_s("test")
     n = round(duration_s / dt)
     nav: NavState | None = None
     switches, path_err, depth_err, speed_err, depth, pitch, roll, fins = [], [], [], [], [], [], [], []
@@ -272,13 +271,12 @@ def main() -> None:
     if args.search:
         search_main(args.scenario or ["waypoint", "depth", "path"], max(args.seeds, 3))
         return
-    from hil.control.factory import CONTROLLER_KINDS
 
     print(HEADER)
     start = time.perf_counter()
     for name in args.scenario or ["waypoint", "depth", "depth3", "path"]:
         sc = load_scenario(name)
-        for kind in args.kind or CONTROLLER_KINDS[sc.kind]:
+        for kind in args.kind or sc.task.controllers:
             for seed in range(args.seeds):
                 print(_fmt(run(sc, kind, noise=args.noise, seed=seed)), flush=True)
     print(f"wall time {time.perf_counter() - start:.1f} s")

@@ -10,6 +10,8 @@ import importlib
 
 import click
 
+from hil.commands.errors import ErrorHandlingGroup
+
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("hil.commands.sim_run", "sim_command"),
     "sil": ("hil.commands.sil", "sil_command"),
@@ -21,8 +23,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
-class LazyGroup(click.Group):
-    """A click group whose subcommands live in modules imported on first use."""
+class LazyGroup(ErrorHandlingGroup):
+    """A click group whose subcommands live in modules imported on first use; their expected errors
+    end in one ``Error:`` line (``hil.commands.errors``)."""
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         """Every subcommand name, sorted."""

@@ -20,21 +20,26 @@ from rich.progress import (
 from rich.table import Table
 
 from firmware_iface.link import Link
-from firmware_iface.registry import split_url
 from hil.commands.compose import make_link
-from hil.commands.errors import one_line_errors
+from hil.commands.recipe_options import recipe_options, recipe_overrides
 from hil.commands.signals import run_stoppable
+from hil.commands.tables import WIDE, console_is_terminal
 from hil.control.base import Controller
 from hil.episode.session import run_dive
 from hil.episode.states import EpisodeResult
-from hil.learning.campaign import Campaign, CampaignHooks, OperatorDeclined
+from hil.errors import HilError
+from hil.learning.campaign import Campaign, CampaignHooks
 from hil.learning.plots import write_campaign_plots
 from hil.learning.runstate import RunState, dumps
+from hil.learning.settings import CampaignSettings
 from hil.learning.spec import learning_spec
-from hil.learning.train import BREACH_THRESHOLD, LIMIT_PENALTY, POLICY_TIME_BUDGET_S
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
 from hil.scenario import Scenario, load_scenario
+
+class TrainingFailed(HilError):
+    """``hil train``'s training failed numerically; no policy was written."""
+
 
 COLUMNS = {"index": "#", "controller": "ctrl", "cost": "cost", "predicted_cost": "pred", "breach_probability": "p_brch",
            "metric": "metric", "reached_all_targets": "all_tgt", "test_aborted": "test_abrt", "aborted": "abrt",
@@ -137,89 +142,42 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
               help="Run directory (resumed if it holds this campaign). Default: runs/SCENARIO-sSEED.")
 @click.option("--link", "url", default="sil:", show_default=True, help="sil: (embedded plant) or a vehicle URL.")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--episodes", "max_episodes", type=int, default=10, show_default=True, help="Learning dives in all (random + policy).")
-@click.option("--random-episodes", "n_random", type=int, default=2, show_default=True, help="Exploration dives before the first training.")
-@click.option("--explore", type=click.Choice(["random", "pid"]), default=None,
-              help="Exploration dives: random actuation (the paper's), or the PID baseline with random perturbations. "
-                   "Default: the scenario's [training].exploration.")
-@click.option("--policy-init", type=click.Choice(["random", "pid"]), default=None,
-              help="The first (linear) policy: a random draw (the paper's), or a least-squares fit of the PID "
-                   "baseline's commands at the start of its dive; PILCO optimises it from there. "
-                   "Default: the scenario's [training].policy_init.")
-@click.option("--revive-saturated/--no-revive-saturated", default=None,
-              help="Before each policy optimisation, redraw a (clipped-sine linear) action that is saturated on one "
-                   "side along the whole predicted rollout: there it gets no gradient and would never come back. "
-                   "Default: the scenario's [training].revive_saturated.")
+@click.option("--episodes", type=click.IntRange(min=0), default=10, show_default=True,
+              help="Learning dives in all (exploration + policy).")
+@click.option("--random-episodes", type=click.IntRange(min=0), default=2, show_default=True,
+              help="Exploration dives before the first training.")
 @click.option("--stop-on-success/--all-episodes", default=False, show_default=True)
-@click.option("--breach-threshold", type=float, default=None,
-              help="Predicted breach probability above which a policy is penalised, then refused. "
-                   f"Default: the scenario's [training].breach_threshold, else {BREACH_THRESHOLD:g}.")
-@click.option("--policy-iterations", "policy_maxiter", type=int, default=40, show_default=True, help="L-BFGS-B iterations per training.")
-@click.option("--policy-seconds", type=click.FloatRange(min=0.0), default=None,
-              help="Wall-clock cap on each training's policy optimisation; 0: iterations only, so that a SIL "
-                   f"campaign repeats exactly from its seed. Default: 0 on sil:, {POLICY_TIME_BUDGET_S:g} s on a "
-                   "vehicle link (the wait between dives).")
-@click.option("--limit-penalty", type=click.FloatRange(min=0.0), default=None,
-              help="Per-step weight of the predicted probability of leaving the envelope, in every policy optimisation. "
-                   f"Default: the scenario's [training].limit_penalty, else {LIMIT_PENALTY:g}.")
-@click.option("--learn-pitch-limit-deg", type=click.FloatRange(min=1.0, max=90.0), default=None,
-              help="Pitch limit of the policy penalty and the breach check, deg (default: the envelope's).")
-@click.option("--warm-start", type=click.Choice(["last", "best"]), default=None,
-              help="Start each policy optimisation from the last policy (PILCO's usual), or from the one that flew best "
-                   "so far. Default: the scenario's [training].warm_start.")
-@click.option("--on-refusal", type=click.Choice(["random", "perturb"]), default="random", show_default=True,
-              help="In place of a refused policy, fly random actuation, or the best policy so far with random perturbations.")
-@click.option("--policy-noise/--no-policy-noise", default=True, show_default=True,
-              help="In the predicted rollouts the policy acts on states with the measurement noise measured in the "
-                   "logs (the model's smoothed data leaves it out), so that gains on noisy inputs cost what they cost in flight.")
+@recipe_options
 @click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
 @click.option("--yes", is_flag=True, help="Do not ask before each dive (SIL, CI).")
-@one_line_errors
-def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: int, max_episodes: int, n_random: int, explore: str | None,
-                     policy_init: str | None, revive_saturated: bool | None,
-                     stop_on_success: bool, breach_threshold: float | None, policy_maxiter: int, policy_seconds: float | None,
-                     limit_penalty: float | None, learn_pitch_limit_deg: float | None, warm_start: str | None, on_refusal: str,
-                     policy_noise: bool, envelope_file: Path | None, yes: bool) -> None:
-    """Learn SCENARIO's controller with PILCO: explore, then train and dive, side by side with PID."""
+def campaign_command(scenario_name: str, run_dir: Path | None, url: str, envelope_file: Path | None,
+                     **options: Any) -> None:
+    """Learn SCENARIO's controller with PILCO: explore, then train and dive, side by side with PID.
+
+    The learning recipe is the scenario file's [training] section; each recipe option overrides one key.
+    """
     scenario, envelope = _setup(scenario_name, envelope_file)
     spec = learning_spec(scenario, envelope)
-    recipe = scenario.training  # the scenario's defaults for what the command line leaves out
-    explore = explore or recipe.exploration
-    policy_init = policy_init or recipe.policy_init
-    warm_start = warm_start or recipe.warm_start
-    revive_saturated = recipe.revive_saturated if revive_saturated is None else revive_saturated
-    if limit_penalty is None:
-        limit_penalty = recipe.limit_penalty if recipe.limit_penalty is not None else LIMIT_PENALTY
-    if breach_threshold is None:
-        breach_threshold = recipe.breach_threshold if recipe.breach_threshold is not None else BREACH_THRESHOLD
-    if policy_init == "pid" and spec.policy_kind != "linear":
+    recipe = scenario.training.recipe.with_overrides(**recipe_overrides(options))
+    if recipe.policy_init == "pid" and spec.policy_kind != "linear":
         raise click.UsageError(f"--policy-init pid fits a linear policy; {scenario.name}'s policy is {spec.policy_kind}")
-    run_dir = run_dir or Path("runs") / f"{scenario.name}-s{seed}"
-    embedded = split_url(url)[0] == "sil"
-    if policy_seconds is None:
-        # On the embedded plant nobody waits between dives, and a cap stops the optimiser wherever
-        # the machine's load lets it get to: 40 more iterations of one waypoint training took its
-        # objective from 68.8 to 26.3 (59 s) after the 40 s cap had stopped it (docs/learning.md).
-        policy_seconds = 0.0 if embedded else POLICY_TIME_BUDGET_S
     source = Path(scenario_name)
-    settings = {"scenario": scenario.name, "scenario_file": str(source.resolve()) if source.is_file() else scenario_name,
-                "seed": seed, "link": url, "max_episodes": max_episodes, "n_random": n_random, "explore": explore, "policy_init": policy_init,
-                "revive_saturated": revive_saturated,
-                "stop_on_success": stop_on_success, "breach_threshold": breach_threshold, "policy_maxiter": policy_maxiter,
-                "policy_seconds": policy_seconds, "limit_penalty": limit_penalty,
-                "learn_pitch_limit_deg": learn_pitch_limit_deg,
-                "warm_start": warm_start, "on_refusal": on_refusal, "policy_noise": policy_noise, "yes": yes}
+    settings = CampaignSettings(
+        scenario=scenario.name, scenario_file=str(source.resolve()) if source.is_file() else scenario_name,
+        link=url, recipe=recipe, **options,
+    ).resolved()
+    run_dir = run_dir or Path("runs") / f"{scenario.name}-s{settings.seed}"
     state = RunState.open(run_dir, settings)
-    flyer = SilFlyer(url, scenario, envelope) if embedded else FieldFlyer(url, scenario, envelope)
-    console = Console()
-    metric = None
+    flyer = SilFlyer(url, scenario, envelope) if settings.embedded else FieldFlyer(url, scenario, envelope)
+    console = Console(width=None if console_is_terminal() else WIDE)
+    campaign = Campaign(state, spec, flyer, CampaignHooks())
     progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                         console=console, transient=True)
-    bar = progress.add_task("learning dives", total=max_episodes, completed=len(state.episodes))
+    bar = progress.add_task("learning dives", total=settings.episodes, completed=len(state.episodes))
 
     def on_episode(row: dict[str, Any]) -> None:
         progress.advance(bar)
-        console.print(_table([row], metric or "metric"))
+        console.print(_table([row], campaign.metric))
 
     def on_stage(text: str) -> None:
         progress.update(bar, description=text)
@@ -232,17 +190,11 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
         finally:
             progress.start()
 
-    hooks = CampaignHooks(on_episode=on_episode, on_stage=on_stage, confirm=confirm)
-    campaign = Campaign(state, spec, flyer, hooks, envelope_pitch_rad=envelope.max_pitch_rad,
-                        envelope_depth_m=envelope.hard_max_depth_m)
-    metric = campaign.metric
+    campaign.hooks = CampaignHooks(on_episode=on_episode, on_stage=on_stage, confirm=confirm)
     if state.episodes:
         console.log(f"resuming {run_dir}: {len(state.episodes)} episodes, {len(state.trainings)} trainings done")
-    try:
-        with progress:
-            summary = run_stoppable(campaign.run())
-    except OperatorDeclined as exc:
-        raise click.ClickException(f"{exc}; the vehicle stays disarmed. Re-run the same command to resume.") from None
+    with progress:
+        summary = run_stoppable(campaign.run())
     (run_dir / "summary.json").write_text(dumps(summary))
     plots = write_campaign_plots(run_dir, summary)
     console.print(_table(summary["episodes"], campaign.metric))
@@ -253,26 +205,21 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, seed: i
 @click.command("train")
 @click.argument("run_dir", type=click.Path(file_okay=False, exists=True, path_type=Path))
 @click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
-@one_line_errors
 def train_command(run_dir: Path, envelope_file: Path | None) -> None:
     """Train the next policy of the campaign in RUN_DIR from its dive logs, and report."""
-    doc = json.loads((run_dir / "campaign.json").read_text()) if (run_dir / "campaign.json").exists() else None
-    if doc is None:
-        raise click.ClickException(f"{run_dir} holds no campaign.json")
-    settings = doc["settings"]
-    scenario, envelope = _setup(settings.get("scenario_file", settings["scenario"]), envelope_file)
+    state = RunState.open(run_dir)
+    settings = state.settings
+    scenario, envelope = _setup(settings.scenario_file, envelope_file)
     spec = learning_spec(scenario, envelope)
-    state = RunState.open(run_dir, settings)
 
     class _NoFlyer(SilFlyer):
         async def fly(self, *a: Any, **k: Any) -> EpisodeResult:  # pragma: no cover - training never flies
             raise RuntimeError("hil train does not dive")
 
-    campaign = Campaign(state, spec, _NoFlyer(settings["link"], scenario, envelope), CampaignHooks(),
-                        envelope_pitch_rad=envelope.max_pitch_rad, envelope_depth_m=envelope.hard_max_depth_m)
+    campaign = Campaign(state, spec, _NoFlyer(settings.link, scenario, envelope), CampaignHooks())
     report = run_stoppable(campaign.train_next(), left="the training was dropped, no policy written")
     if report is None:
-        raise click.ClickException(f"{state.trainings[-1]['failed']}; see {run_dir / 'reports'}")
+        raise TrainingFailed(f"{state.trainings[-1]['failed']}; see {run_dir / 'reports'}")
     training = state.trainings[-1]
     for line in training["episodes_used"]:
         click.echo(f"  {line}")

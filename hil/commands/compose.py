@@ -1,7 +1,12 @@
-"""Composition of links for the CLI: the one place in ``hil`` that builds the SIL plant itself."""
+"""Composition of plants and links for the CLI: the one place in ``hil`` that builds the SIL plant.
+
+``hil dive``, ``hil campaign`` (through ``sil:``), ``hil sil`` (a plant served on the wire) and
+``hil sim`` (open loop) all get their plant from :func:`build_plant`.
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -9,9 +14,33 @@ import numpy as np
 from firmware_iface.link import Link
 from firmware_iface.registry import open_link, split_url
 from hil.scenario import Scenario
+from sim.environment import CurrentConfig
 from sim.faults import FaultSchedule
-from sim.plant import Plant
+from sim.params import load_params
+from sim.plant import DEFAULT_DT_S, Plant
 from sim.sensors import SensorConfig
+
+
+def build_plant(
+    *,
+    noise: float = 0.0,
+    faults: tuple[str, ...] | list[str] = (),
+    seed: int = 0,
+    eta: list[float] | None = None,
+    nu: list[float] | None = None,
+    params_file: Path | None = None,
+    current: CurrentConfig | None = None,
+    dt: float = DEFAULT_DT_S,
+) -> Plant:
+    """A SIL plant (the embedded MULLAYA table unless ``params_file``), reset to ``eta``/``nu``.
+
+    Raises:
+        SimError: bad parameters, fault specifications or start state.
+    """
+    plant = Plant(load_params(params_file) if params_file is not None else None, sensors=SensorConfig.uniform(noise),
+                  current=current, faults=FaultSchedule.parse(list(faults)), dt=dt, seed=seed)
+    plant.reset(eta=eta, nu=nu)
+    return plant
 
 
 def sample_start(scenario: Scenario, seed: int) -> tuple[list[float], list[float]]:
@@ -55,10 +84,9 @@ def make_link(
             raise LinkConfigError("faults can only be injected into the SIL plant (sil:)")
         return open_link(url)
     variance = noise if noise is not None else (scenario.noise_variance if scenario else 0.0)
-    plant = Plant(sensors=SensorConfig.uniform(variance), faults=FaultSchedule.parse(list(faults)), seed=seed)
     if eta0 is None and scenario is not None:
         eta0, nu0 = sample_start(scenario, seed)
-    plant.reset(eta=eta0, nu=nu0)
+    plant = build_plant(noise=variance, faults=faults, seed=seed, eta=eta0, nu=nu0)
     options: dict[str, Any] = {"plant": plant, "realtime": realtime, "speed": speed}
     if scenario is not None:
         options["rate_hz"] = max(scenario.control_rate_hz, 10.0)

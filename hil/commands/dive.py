@@ -9,20 +9,29 @@ from pathlib import Path
 import click
 from rich.console import Console
 
-from firmware_iface.errors import FirmwareIfaceError
 from firmware_iface.messages import ActuatorCommand
 from hil.commands.compose import make_link
-from hil.commands.errors import one_line_errors
 from hil.commands.live import LiveStatus
 from hil.commands.signals import run_stoppable
 from hil.control.base import Controller
 from hil.control.constant import ConstantController
 from hil.episode.session import run_dive
-from hil.episode.states import Outcome
+from hil.episode.states import EpisodeResult, Outcome, PreflightError
+from hil.errors import ExitCode
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
 from hil.scenario import Scenario, load_scenario
-from sim.errors import SimError
+from hil.scenario.kinds import controller_names
+
+OUTCOME_EXIT = {
+    Outcome.COMPLETED: ExitCode.OK,
+    Outcome.TIMED_OUT: ExitCode.OK,
+    Outcome.ABORTED: ExitCode.ABORTED,
+    Outcome.CANCELLED: ExitCode.INTERRUPTED,
+    Outcome.PREFLIGHT_FAILED: ExitCode.PREFLIGHT_FAILED,
+}
+"""A dive's exit status by its outcome (README, "Exit codes"): a dive that ran its planned duration
+(a path) did what it was asked, like one that completed its task."""
 
 
 def parse_constant(text: str) -> ActuatorCommand:
@@ -50,9 +59,7 @@ def build_controller(kind: str, scenario: Scenario | None, command: str | None, 
         from hil.learning.spec import learning_spec
 
         return PolicyController.from_file(policy, learning_spec(scenario, envelope), "test")
-    from hil.control.factory import make_controller
-
-    return make_controller(scenario, kind)
+    return scenario.make_controller(kind)
 
 
 def default_log_path(log_dir: Path, label: str, seed: int) -> Path:
@@ -65,7 +72,8 @@ def default_log_path(log_dir: Path, label: str, seed: int) -> Path:
 @click.option("--link", "url", default="sil:", show_default=True, help="Link URL: sil:, mavlink:..., can:...")
 @click.option("--scenario", "scenario_name", default=None, help="Scenario name (waypoint, depth, depth3, path) or TOML file.")
 @click.option("--controller", "controller_kind", default="pid", show_default=True,
-              type=click.Choice(["pid", "pid-autopilot", "policy", "constant"]), help="Which controller flies.")
+              type=click.Choice([*controller_names(), "policy", "constant"]),
+              help="Which controller flies: a baseline of the scenario's kind, a learned policy, or a constant command.")
 @click.option("--command", default=None, metavar="RPM,RUD_DEG,ELEV_DEG", help="The command of --controller constant.")
 @click.option("--policy", "policy_file", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
               help="Policy file for --controller policy.")
@@ -80,7 +88,6 @@ def default_log_path(log_dir: Path, label: str, seed: int) -> Path:
 @click.option("--realtime/--virtual-time", default=False, show_default=True, help="Run the SIL plant on the wall clock.")
 @click.option("--navigation", type=click.Choice(["ekf", "raw"]), default="ekf", show_default=True,
               help="What controllers see: the navigation filter, or raw sensor readings (no observer).")
-@one_line_errors
 def dive_command(
     url: str, scenario_name: str | None, controller_kind: str, command: str | None, policy_file: Path | None,
     envelope_file: Path | None, log_dir: Path, duration: float | None, rate: float | None, seed: int,
@@ -94,14 +101,8 @@ def dive_command(
     controller = build_controller(controller_kind, scenario, command, policy_file, envelope)
     rate_hz = rate if rate is not None else (scenario.control_rate_hz if scenario else 10.0)
     if duration is None:
-        if scenario is not None and scenario.path is not None:
-            duration = scenario.path.duration_s
-        else:
-            duration = scenario.envelope.max_duration_s if scenario else 60.0
-    try:
-        link = make_link(url, scenario=scenario, seed=seed, noise=noise, faults=faults, realtime=realtime)
-    except (SimError, FirmwareIfaceError) as exc:
-        raise click.ClickException(f"{type(exc).__name__}: {exc}") from exc
+        duration = scenario.duration_s("test") if scenario is not None else 60.0
+    link = make_link(url, scenario=scenario, seed=seed, noise=noise, faults=faults, realtime=realtime)
     log_dir.mkdir(parents=True, exist_ok=True)
     log_path = default_log_path(log_dir, scenario.name if scenario else controller_kind, seed)
     metadata = {
@@ -113,12 +114,7 @@ def dive_command(
         "faults": list(faults),
         "navigation": navigation,
     }
-    metrics = None
-    if scenario is not None:
-        from hil.tasks import task_metrics
-
-        def metrics(result):  # type: ignore[no-untyped-def]
-            return task_metrics(scenario, controller, result)
+    metrics = scenario.metrics if scenario is not None else None
 
     console = Console(stderr=True)
     with LiveStatus(console) as live:
@@ -135,5 +131,13 @@ def dive_command(
         for key, value in metrics(result).items():
             click.echo(f"  {key}: {value}")
     click.echo(f"log: {log_path}")
+    _exit_for(result)
+
+
+def _exit_for(result: EpisodeResult) -> None:
+    """End the command with the outcome's exit status (0 for a dive that did what it was asked)."""
     if result.outcome is Outcome.PREFLIGHT_FAILED:
-        raise click.ClickException("preflight failed; the vehicle was not armed")
+        raise PreflightError(f"preflight failed, the vehicle was not armed: {result.reason}")
+    code = OUTCOME_EXIT[result.outcome]
+    if code != ExitCode.OK:
+        raise click.exceptions.Exit(int(code))

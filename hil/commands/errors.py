@@ -1,37 +1,40 @@
-"""Turn library errors into one clear line (``Error: ...``, exit status 1) at the CLI boundary."""
+"""The CLI's one error handler: every expected error becomes one ``Error: ...`` line and its exit code.
+
+Expected errors are the operator side's family (:class:`hil.errors.HilError`), the other packages'
+families (``firmware_iface``, ``sim``, the PILCO library) and the operating system's (a file that
+cannot be read or written). Anything else is a bug and keeps its traceback.
+"""
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any
 
 import click
 
-F = TypeVar("F", bound=Callable[..., Any])
+from firmware_iface.errors import FirmwareIfaceError
+from hil.errors import ExitCode, HilError
+from hil.pilco.errors import PilcoError
+from sim.errors import SimError
 
-# Errors that are the user's input or the environment's state, not bugs: reported in one line.
-_USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, TimeoutError, LookupError)
+EXPECTED_ERRORS: tuple[type[BaseException], ...] = (HilError, FirmwareIfaceError, SimError, PilcoError, OSError)
 
 
-def one_line_errors(func: F) -> F:
-    """Decorate a click command so that expected errors print ``Error: ...`` and exit with 1."""
+class CommandFailed(click.ClickException):
+    """An expected error, as click prints it (``Error: <type>: <message>``) with the error's exit code."""
 
-    @functools.wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
+    def __init__(self, exc: BaseException) -> None:
+        super().__init__(f"{type(exc).__name__}: {exc}")
+        self.exit_code = int(getattr(exc, "exit_code", ExitCode.ERROR))
+
+
+class ErrorHandlingGroup(click.Group):
+    """A click group whose subcommands' expected errors end in one line (:class:`CommandFailed`)."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        """Run the subcommand; an expected error becomes :class:`CommandFailed`."""
         try:
-            return func(*args, **kwargs)
+            return super().invoke(ctx)
         except click.ClickException:
             raise
-        except _USER_ERRORS as exc:
-            raise click.ClickException(f"{type(exc).__name__}: {exc}") from exc
-
-    return wrapper  # type: ignore[return-value]
-
-
-def project_error_types() -> tuple[type[BaseException], ...]:
-    """The base error classes of the three packages (for commands that catch more than ValueError)."""
-    from firmware_iface.errors import FirmwareIfaceError
-    from sim.errors import SimError
-
-    return (FirmwareIfaceError, SimError)
+        except EXPECTED_ERRORS as exc:
+            raise CommandFailed(exc) from exc

@@ -6,7 +6,8 @@ import pathlib
 
 import click
 
-from hil.logs import LogError, recover
+from hil.logs import recover
+from hil.logs.errors import LogCorrupt
 from hil.logs.recover import default_output
 
 
@@ -17,9 +18,8 @@ from hil.logs.recover import default_output
 def recover_command(log_path: pathlib.Path, out_path: pathlib.Path | None) -> None:
     """Keep everything up to the last complete chunk of LOG.mcap and write it with a summary and index."""
     target = out_path if out_path is not None else default_output(log_path)
-    try:
-        report = recover(log_path, target)
-    except LogError as exc:
-        raise click.ClickException(str(exc)) from exc
+    report = recover(log_path, target)
     click.echo(str(report))
     click.echo(f"written: {report.output}")
+    if report.messages_kept == 0:
+        raise LogCorrupt(f"{log_path}: no message could be recovered (every chunk is damaged)")

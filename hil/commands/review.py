@@ -7,7 +7,7 @@ import pathlib
 import click
 from rich.console import Console
 
-from hil.logs import LogError, read_episode
+from hil.logs import read_episode
 from hil.logs.export import write_csv
 from hil.logs.plots import write_plots
 from hil.logs.render import render_summary
@@ -33,20 +33,14 @@ def review_command(log_path: pathlib.Path, out_dir: pathlib.Path | None, csv_pat
     A log whose writer was killed is recovered in memory (the file is left as it is).
     """
     console = Console()
-    try:
-        log = read_episode(log_path)
-    except LogError as exc:
-        raise click.ClickException(str(exc)) from exc
+    log = read_episode(log_path)
     if log.recovered and log.recovery is not None:
         console.print(f"[yellow]recovered:[/] {log.recovery}")
     render_summary(summarize(log), console, title=f"Episode {log_path.name}")
-    try:
-        if not no_plots:
-            target = out_dir if out_dir is not None else default_out_dir(log_path)
-            paths = write_plots(log, target)
-            console.print(f"plots: {len(paths)} PNG files in {target}")
-        if csv_path is not None:
-            header = write_csv(log, csv_path)
-            console.print(f"csv: {len(log.telemetry_raw['t_s'])} rows x {len(header)} columns -> {csv_path}")
-    except OSError as exc:
-        raise click.ClickException(f"cannot write output: {exc}") from exc
+    if not no_plots:
+        target = out_dir if out_dir is not None else default_out_dir(log_path)
+        paths = write_plots(log, target)
+        console.print(f"plots: {len(paths)} PNG files in {target}")
+    if csv_path is not None:
+        header = write_csv(log, csv_path)
+        console.print(f"csv: {len(log.telemetry_raw['t_s'])} rows x {len(header)} columns -> {csv_path}")

@@ -15,6 +15,8 @@ from typing import Any, TypeVar
 
 import click
 
+from hil.errors import HilError
+
 T = TypeVar("T")
 
 STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGTERM, signal.SIGHUP)
@@ -24,11 +26,12 @@ DIVE_STOPPED = "safe state commanded, disarmed, log closed"
 """What a stopped dive (or campaign) leaves behind."""
 
 
-class Stopped(click.ClickException):
+class Stopped(HilError):
     """The run was ended by a stop signal, after it ended safe; exits with 128 + signal."""
 
     def __init__(self, sig: signal.Signals, left: str = DIVE_STOPPED) -> None:
-        super().__init__(f"stopped by {sig.name}, as on Ctrl-C: {left}")
+        self.message = f"stopped by {sig.name}, as on Ctrl-C: {left}"
+        super().__init__(self.message)
         self.exit_code = 128 + int(sig)
 
 

@@ -12,11 +12,8 @@ import signal
 import click
 
 from firmware_iface.vehicle import VehicleLoop
-from hil.commands.errors import one_line_errors, project_error_types
-from sim.faults import FaultSchedule
+from hil.commands.compose import build_plant
 from sim.firmware import DEADMAN_S, Firmware
-from sim.plant import Plant
-from sim.sensors import SensorConfig
 
 
 @click.command("sil")
@@ -36,7 +33,6 @@ from sim.sensors import SensorConfig
               help="MAVLink 2 signing passphrase (SHA-256 -> key); unsigned or wrongly signed messages are rejected.")
 @click.option("--deadman", type=float, default=DEADMAN_S, show_default=True, help="Vehicle deadman timeout, s.")
 @click.option("--reply-on-command", is_flag=True, help="Also send a telemetry snapshot after each accepted command.")
-@one_line_errors
 def sil_command(mavlink_device: str | None, can_bus: str | None, speed: float, duration: float | None,
                 faults: tuple[str, ...], seed: int, noise: float, depth: float, signing_key: str | None,
                 deadman: float, reply_on_command: bool) -> None:
@@ -45,26 +41,22 @@ def sil_command(mavlink_device: str | None, can_bus: str | None, speed: float, d
         raise click.UsageError("give exactly one of --mavlink CONN or --can IFACE:CHANNEL")
     if signing_key is not None and mavlink_device is None:
         raise click.UsageError("--signing-key applies to --mavlink only")
-    try:
-        plant = Plant(sensors=SensorConfig.uniform(noise), faults=FaultSchedule.parse(list(faults)), seed=seed)
-        plant.reset(eta=[0.0, 0.0, depth, 0.0, 0.0, 0.0])
-        firmware = Firmware(plant, deadman_s=deadman)
-        server: VehicleLoop
-        if mavlink_device is not None:
-            from sim.vehicle_mavlink import MavlinkVehicle
+    plant = build_plant(noise=noise, faults=faults, seed=seed, eta=[0.0, 0.0, depth, 0.0, 0.0, 0.0])
+    firmware = Firmware(plant, deadman_s=deadman)
+    server: VehicleLoop
+    if mavlink_device is not None:
+        from sim.vehicle_mavlink import MavlinkVehicle
 
-            server = MavlinkVehicle(firmware, mavlink_device, speed=speed, signing_key=signing_key,
-                                    reply_on_command=reply_on_command)
-            where = f"MAVLink {mavlink_device}"
-        else:
-            from sim.vehicle_can import CanVehicle
+        server = MavlinkVehicle(firmware, mavlink_device, speed=speed, signing_key=signing_key,
+                                reply_on_command=reply_on_command)
+        where = f"MAVLink {mavlink_device}"
+    else:
+        from sim.vehicle_can import CanVehicle
 
-            assert can_bus is not None
-            server = CanVehicle(firmware, can_bus, speed=speed, reply_on_command=reply_on_command)
-            where = f"CAN {can_bus}"
-        asyncio.run(_serve(server, where, duration))
-    except project_error_types() as exc:
-        raise click.ClickException(f"{type(exc).__name__}: {exc}") from exc
+        assert can_bus is not None
+        server = CanVehicle(firmware, can_bus, speed=speed, reply_on_command=reply_on_command)
+        where = f"CAN {can_bus}"
+    asyncio.run(_serve(server, where, duration))
 
 
 async def _serve(server: VehicleLoop, where: str, duration: float | None) -> None:

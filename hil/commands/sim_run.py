@@ -9,13 +9,9 @@ from pathlib import Path
 import click
 
 from firmware_iface.messages import ActuatorCommand
-from hil.commands.errors import one_line_errors
+from hil.commands.compose import build_plant
 from sim.environment import CurrentConfig
-from sim.errors import SimError
-from sim.faults import FaultSchedule
-from sim.params import load_params
-from sim.plant import DEFAULT_DT_S, Plant
-from sim.sensors import SensorConfig
+from sim.plant import DEFAULT_DT_S
 
 CSV_COLUMNS = ("t", "x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r",
                "propeller_rpm", "rudder_rad", "elevator_rad")
@@ -41,7 +37,6 @@ ROW_PERIOD_S = 0.1
 @click.option("--dt", type=float, default=DEFAULT_DT_S, show_default=True, help="RK4 step, s.")
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False, writable=True, path_type=Path), required=True,
               help="Output CSV: one row per 0.1 s of true state (SI units, rad, NED, z down).")
-@one_line_errors
 def sim_command(
     rpm: float, rudder_deg: float, elevator_deg: float, duration: float, depth: float, speed: float,
     seed: int, noise: float, current: tuple[float, float], faults: tuple[str, ...],
@@ -51,29 +46,20 @@ def sim_command(
     if not (math.isfinite(duration) and 0.0 < duration <= 24 * 3600):
         raise click.BadParameter("must be a positive number of seconds (at most a day)", param_hint="--duration")
     command = ActuatorCommand(rpm, math.radians(rudder_deg), math.radians(elevator_deg))
-    try:
-        plant = Plant(
-            load_params(params_file),
-            sensors=SensorConfig.uniform(noise),
-            current=CurrentConfig(current[0], math.radians(current[1])),
-            faults=FaultSchedule.parse(list(faults)),
-            dt=dt,
-            seed=seed,
-        )
-        plant.reset(eta=[0.0, 0.0, depth, 0.0, 0.0, 0.0], nu=[speed, 0.0, 0.0, 0.0, 0.0, 0.0])
-        plant.apply(command)
-        rows = int(round(duration / ROW_PERIOD_S))
-        tmp = csv_path.with_suffix(csv_path.suffix + ".part")
-        with tmp.open("w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(CSV_COLUMNS)
-            for k in range(rows + 1):
-                if k:
-                    plant.advance(ROW_PERIOD_S)
-                s = plant.state
-                writer.writerow([f"{s.time_s:.3f}", *(f"{v:.6g}" for v in s.eta), *(f"{v:.6g}" for v in s.nu),
-                                 f"{s.propeller_rpm:.1f}", f"{s.rudder_rad:.5f}", f"{s.elevator_rad:.5f}"])
-        tmp.replace(csv_path)
-    except SimError as exc:
-        raise click.ClickException(f"{type(exc).__name__}: {exc}") from exc
+    plant = build_plant(noise=noise, faults=faults, seed=seed, eta=[0.0, 0.0, depth, 0.0, 0.0, 0.0],
+                        nu=[speed, 0.0, 0.0, 0.0, 0.0, 0.0], params_file=params_file,
+                        current=CurrentConfig(current[0], math.radians(current[1])), dt=dt)
+    plant.apply(command)
+    rows = int(round(duration / ROW_PERIOD_S))
+    tmp = csv_path.with_suffix(csv_path.suffix + ".part")
+    with tmp.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(CSV_COLUMNS)
+        for k in range(rows + 1):
+            if k:
+                plant.advance(ROW_PERIOD_S)
+            s = plant.state
+            writer.writerow([f"{s.time_s:.3f}", *(f"{v:.6g}" for v in s.eta), *(f"{v:.6g}" for v in s.nu),
+                             f"{s.propeller_rpm:.1f}", f"{s.rudder_rad:.5f}", f"{s.elevator_rad:.5f}"])
+    tmp.replace(csv_path)
     click.echo(f"wrote {rows + 1} rows to {csv_path}; final depth {s.eta[2]:.2f} m, surge {s.nu[0]:.3f} m/s")

@@ -1,12 +1,9 @@
-"""Baseline controllers: a PID, fin/propeller conversion, and one guidance+PID pair per scenario.
+"""Baseline controllers: a PID, fin/propeller conversion, and one guidance+PID pair per task.
 
-The factory (which needs :mod:`hil.scenario`) is imported lazily so that the scenario loader
-can import this package's PID and actuator types without a cycle.
+Which controller a scenario flies is its task kind's choice (``hil.scenario.kinds``).
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 from hil.control.actuation import ActuatorMap
 from hil.control.autopilot import Autopilot
@@ -25,14 +22,5 @@ __all__ = [
     "Pid",
     "PidGains",
     "StepClock",
-    "make_controller",
-    "make_guidance",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    if name in ("make_controller", "make_guidance", "CONTROLLER_KINDS"):
-        from hil.control import factory
-
-        return getattr(factory, name)
-    raise AttributeError(f"module 'hil.control' has no attribute {name!r}")

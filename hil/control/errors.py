@@ -1,9 +1,10 @@
 """Errors raised by :mod:`hil.control`."""
 
 from __future__ import annotations
+from hil.errors import HilError
 
 
-class ControlError(Exception):
+class ControlError(HilError):
     """Base of every error raised by :mod:`hil.control`."""
 
 

@@ -39,7 +39,7 @@ class WaypointPid(AutopilotController[WaypointGuidance]):
     def __call__(self, t: float, state: NavState) -> ActuatorCommand:
         """Command at time t (s)."""
         dt = self.clock.step(t)
-        ref = self.guidance.update(state)
+        ref = self.guidance.update(t, state)
         if ref.done:
             self._internals = _reference_internals(ref)
             return ActuatorCommand.neutral(t)

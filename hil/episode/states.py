@@ -6,6 +6,7 @@ import enum
 from dataclasses import dataclass, field
 
 from hil.safety.envelope import Intervention
+from hil.errors import ExitCode, HilError
 
 
 class EpisodeState(enum.Enum):
@@ -43,12 +44,14 @@ class Outcome(enum.Enum):
     PREFLIGHT_FAILED = "preflight_failed"  # never armed
 
 
-class EpisodeError(Exception):
+class EpisodeError(HilError):
     """Base of the episode manager's errors."""
 
 
 class PreflightError(EpisodeError):
     """A preflight check failed; the vehicle was not armed."""
+
+    exit_code = ExitCode.PREFLIGHT_FAILED
 
 
 class StateTransitionError(EpisodeError):

@@ -1,6 +1,7 @@
 """Plant-independent guidance: waypoint line-of-sight, 3D LOS path guidance, parametrised paths."""
 
 from hil.guidance.angles import course_angles, direction_angles, flow_angles, rot_y, rot_z, wrap_to_pi
+from hil.guidance.base import Guidance, Reference
 from hil.guidance.errors import GuidanceError
 from hil.guidance.los import (
     LosGains,
@@ -18,6 +19,7 @@ from hil.guidance.paths import Helix, LinearRamp, Path, StraightLine, TimedPath,
 from hil.guidance.waypoint import WaypointGuidance, WaypointReference, waypoint_angles
 
 __all__ = [
+    "Guidance",
     "GuidanceError",
     "Helix",
     "LinearRamp",
@@ -26,6 +28,7 @@ __all__ = [
     "LosPathTracking",
     "LosReference",
     "Path",
+    "Reference",
     "StraightLine",
     "TimedPath",
     "WaypointGuidance",

@@ -210,12 +210,11 @@ class LosPathTracking:
         self.gains = gains
         self.max_speed_m_s = float(max_speed_m_s)
 
+    done = False
+    """Path tracking never finishes: the episode runs its planned duration."""
+
     def reset(self) -> None:
         """Nothing to reset (the reference depends only on t and the state)."""
-
-    def reference(self, t: float, state: NavState) -> LosReference:
-        """Same as ``update`` (the signature all guidance objects share)."""
-        return self.update(t, state)
 
     def update(self, t: float, state: NavState) -> LosReference:
         """LOS reference at time ``t`` (s) for ``state``."""
@@ -254,6 +253,9 @@ class LosPathFollowing:
         self.w0 = float(w0)
         self.reset()
 
+    done = False
+    """Path following never finishes: the episode runs its planned duration."""
+
     def reset(self) -> None:
         """Virtual point back to w0."""
         self._w = self.w0
@@ -264,10 +266,6 @@ class LosPathFollowing:
     def w(self) -> float:
         """Current path parameter."""
         return self._w
-
-    def reference(self, t: float, state: NavState) -> LosReference:
-        """Same as ``update`` (the signature all guidance objects share)."""
-        return self.update(t, state)
 
     def update(self, t: float, state: NavState) -> LosReference:
         """Advance the virtual point to ``t`` (s) and return the LOS reference."""

@@ -126,12 +126,9 @@ class WaypointGuidance:
         """True once the vehicle came within the stop radius of the last target."""
         return self._done
 
-    def reference(self, t: float, state: NavState) -> WaypointReference:
-        """``update(state)`` with the LOS classes' ``(t, state)`` signature (t unused)."""
-        return self.update(state)
-
-    def update(self, state: NavState) -> WaypointReference:
-        """Advance the target sequence if due and return the reference for ``state``."""
+    def update(self, t: float, state: NavState) -> WaypointReference:
+        """Advance the target sequence if due and return the reference for ``state`` (``t`` unused:
+        the sequence depends on position only)."""
         position = (state.x, state.y, state.z)
         start = self._index
         psi_d, theta_d, dist = waypoint_angles(position, self.targets[self._index])

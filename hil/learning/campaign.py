@@ -7,7 +7,6 @@ SIL plant or a real link); this module only decides what to fly and keeps the re
 from __future__ import annotations
 
 import asyncio
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,8 +15,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from hil.control.base import Controller
-from hil.control.factory import make_controller
 from hil.episode.states import EpisodeResult
+from hil.errors import OperatorDeclined
 from hil.learning.controllers import (
     ExploreController,
     PerturbedBaselineController,
@@ -34,9 +33,6 @@ from hil.learning.runstate import (
 )
 from hil.learning.spec import LearningSpec, saturating_cost
 from hil.learning.train import (
-    LIMIT_PENALTY,
-    POLICY_TIME_BUDGET_S,
-    BreachLimit,
     TrainReport,
     load_hyper,
     load_params,
@@ -46,26 +42,12 @@ from hil.learning.train import (
 )
 from hil.pilco.errors import NumericalError
 from hil.pilco.policy_file import load_policy, save_policy
-from hil.tasks import task_metrics
-
-PAPER = {
-    "waypoint": {"metric": "arrival_time_s", "pid": 240.2, "pilco": 113.8, "episodes": 25},
-    "depth": {"metric": "depth_rmse_m", "pid": None, "pilco": None, "episodes": 20},
-    "depth3": {"metric": "depth_rmse_m", "pid": None, "pilco": None, "episodes": 20},
-    "path": {"metric": "rmse_m", "pid": 1.214, "pilco": 0.89, "episodes": None},
-}
-"""The paper's reported results (NOTES section 3): PID and PILCO task metrics, episodes to a usable policy."""
-
 
 EXPLORATION = ("random", "pid-perturbed")
 """Controller kinds of the exploration dives that open a campaign (``--explore``)."""
 
 PID_MODEL_HORIZONS = 2
-"""Training horizons of the PID baseline dive's start that enter the dynamics model (``model_data = "all"``)."""
-
-
-class OperatorDeclined(Exception):
-    """The operator answered no at a dive prompt; the campaign stops and can be resumed."""
+"""Training horizons of the PID baseline dive's start that enter the dynamics model."""
 
 
 class Flyer(Protocol):
@@ -93,38 +75,6 @@ class CampaignHooks:
     confirm: Callable[[str], bool] = lambda prompt: True
 
 
-def metric_name(spec: LearningSpec) -> str:
-    """The task metric of the scenario."""
-    return PAPER.get(spec.scenario.name, {}).get("metric") or (
-        "rmse_m" if spec.scenario.kind == "path" else "depth_rmse_m" if spec.scenario.kind == "depth" else "arrival_time_s")
-
-
-def breach_limits(spec: LearningSpec, max_pitch_rad: float, hard_depth_m: float) -> list[BreachLimit]:
-    """Envelope limits expressed on the learned state (documented approximations).
-
-    Pitch: theta = theta_d - e_theta, with |theta_d| small on these level courses, so a breach is
-    |e_theta| beyond the pitch limit. Depth (depth task): z = z_d - e_z beyond the hard limit.
-    """
-    limits = []
-    names = spec.state_names
-    if "e_theta" in names:
-        limits.append(BreachLimit("pitch", names.index("e_theta"), -max_pitch_rad, max_pitch_rad))
-    if "e_upsilon" in names:
-        limits.append(BreachLimit("pitch", names.index("e_upsilon"), -max_pitch_rad, max_pitch_rad))
-    wp = spec.scenario.waypoints
-    if "e_z" in names and wp is not None and wp.hold_depth_m is not None:
-        limits.append(BreachLimit("depth", names.index("e_z"), wp.hold_depth_m - hard_depth_m, math.inf))
-    return limits
-
-
-def success(spec: LearningSpec, metrics: dict[str, Any], result: EpisodeResult, pid: dict[str, Any] | None) -> bool:
-    """A usable policy: all targets reached (waypoint, depth); for path, a full run no worse than the PID."""
-    if spec.scenario.kind in ("waypoint", "depth"):
-        return bool(metrics.get("reached_all_targets"))
-    rmse, pid_rmse = metrics.get("rmse_m"), (pid or {}).get("rmse_m")
-    return result.abort is None and rmse is not None and pid_rmse is not None and rmse <= pid_rmse
-
-
 def _or_latest(path: Path) -> Path:
     """``path`` (``kind-NNN.npz``) if it exists, else the latest file of its kind: a training that
     failed numerically wrote none of its own."""
@@ -137,16 +87,12 @@ def _or_latest(path: Path) -> Path:
 class Campaign:
     """One scenario's campaign in a run directory (resumes from what ``campaign.json`` records)."""
 
-    def __init__(self, state: RunState, spec: LearningSpec, flyer: Flyer, hooks: CampaignHooks, *,
-                 envelope_pitch_rad: float, envelope_depth_m: float) -> None:
+    def __init__(self, state: RunState, spec: LearningSpec, flyer: Flyer, hooks: CampaignHooks) -> None:
         self.state, self.spec, self.flyer, self.hooks = state, spec, flyer, hooks
         self.settings = state.settings
-        learn_pitch = state.settings.get("learn_pitch_limit_deg")
-        # A tighter pitch limit for learning than the envelope's: a 12 s horizon rewards a dive that
-        # is still steepening when the horizon ends and breaches the envelope a second later.
-        pitch = min(envelope_pitch_rad, math.radians(learn_pitch)) if learn_pitch else envelope_pitch_rad
-        self.limits = breach_limits(spec, pitch, envelope_depth_m)
-        self.metric = metric_name(spec)
+        self.recipe = state.settings.recipe
+        self.task = spec.scenario.task
+        self.metric = self.task.metric
 
     # ----- the loop -------------------------------------------------------------------------------
     async def run(self) -> dict[str, Any]:
@@ -154,26 +100,27 @@ class Campaign:
         s = self.settings
         if self.state.pid is None:
             await self._pid_baseline()
-        while sum(e["controller"] in EXPLORATION for e in self.state.episodes) < s["n_random"]:
-            await self._explore(s.get("explore", "random"))
-        while len(self.state.episodes) < s["max_episodes"]:
-            if s.get("stop_on_success") and self.first_success() is not None:
+        while sum(e["controller"] in EXPLORATION for e in self.state.episodes) < s.random_episodes:
+            await self._explore(self.recipe.exploration)
+        while len(self.state.episodes) < s.episodes:
+            if s.stop_on_success and self.first_success() is not None:
                 break
             await self._iterate()
         return self.summary()
 
     def _confirm(self, what: str) -> None:
         """In the field, ask the operator before arming (``--yes`` skips it)."""
-        if self.flyer.field and not self.settings.get("yes") and not self.hooks.confirm(f"{what} Arm and dive?"):
-            raise OperatorDeclined(f"the operator declined: {what}")
+        if self.flyer.field and not self.settings.yes and not self.hooks.confirm(f"{what} Arm and dive?"):
+            raise OperatorDeclined(f"the operator declined: {what}; the vehicle stays disarmed. "
+                                   "Re-run the same command to resume.")
 
     async def _pid_baseline(self) -> None:
         self._confirm("PID baseline on the test course.")
         self.hooks.on_stage("PID baseline on the test course")
-        ctrl = make_controller(self.spec.scenario, "pid")
+        ctrl = self.spec.scenario.make_controller(self.task.controllers[0])
         path = self.state.path("tests", "pid.mcap")
-        result = await self._fly(ctrl, "test", path, seed=self.settings["seed"] * 1000 + 999, label="pid")
-        metrics = task_metrics(self.spec.scenario, ctrl, result)
+        result = await self._fly(ctrl, "test", path, seed=self.settings.seed * 1000 + 999, label="pid")
+        metrics = self.spec.scenario.metrics(result)
         self.state.pid = {"log": str(path.relative_to(self.state.root)), "aborted": result.abort is not None,
                           "outcome": result.outcome.value, **metrics}
         self.state.save()
@@ -181,11 +128,12 @@ class Campaign:
     async def _explore(self, how: str = "random") -> None:
         """One exploration dive on the training course: random actuation, or the PID perturbed."""
         index = len(self.state.episodes)
-        seed = self.settings["seed"] * 1000 + index
+        seed = self.settings.seed * 1000 + index
         duration = f"{self.spec.scenario.training.duration_s:g} s"
         if how == "pid":
             what, kind = f"the PID baseline with random perturbations for {duration}", "pid-perturbed"
-            ctrl: Controller = PerturbedBaselineController(self.spec, make_controller(self.spec.scenario, "pid", "train"), seed)
+            baseline = self.spec.scenario.make_controller(self.task.controllers[0], "train")
+            ctrl: Controller = PerturbedBaselineController(self.spec, baseline, seed)
         else:
             what, kind = f"random actuation for {duration}", "random"
             ctrl = ExploreController(self.spec, seed=seed)
@@ -197,16 +145,16 @@ class Campaign:
 
     async def _explore_instead(self) -> None:
         """The dive in place of a refused policy: around the best policy that flew, else random."""
-        best = best_flown(self.state.episodes, self.state.trainings) if self.settings.get("on_refusal") == "perturb" else None
+        best = best_flown(self.state.episodes, self.state.trainings) if self.recipe.on_refusal == "perturb" else None
         if best is None or best.get("aborted"):
-            await self._explore(self.settings.get("explore", "random"))
+            await self._explore(self.recipe.exploration)
             return
         index = len(self.state.episodes)
         training = training_of(self.state.trainings, best["policy_hash"])
         self._confirm(f"Dive {index}: policy {best['policy_hash'][:12]} (the best so far) with random perturbations "
                       f"for {self.spec.scenario.training.duration_s:g} s.")
         self.hooks.on_stage(f"episode {index}: policy {training['iteration']} perturbed")
-        seed = self.settings["seed"] * 1000 + index
+        seed = self.settings.seed * 1000 + index
         ctrl = PerturbedPolicyController(self.spec, load_policy(self.state.root / training["policy"]),
                                          best["policy_hash"], seed=seed)
         path = self.state.path("episodes", f"{index:03d}-perturbed.mcap")
@@ -237,13 +185,13 @@ class Campaign:
         self.hooks.on_stage(f"episode {index}: policy {training['iteration']}")
         path = self.state.path("episodes", f"{index:03d}-policy.mcap")
         result = await self._fly(PolicyController(self.spec, policy, policy_hash, "train"), "train", path,
-                                 seed=self.settings["seed"] * 1000 + index, label="policy", policy_hash=policy_hash)
+                                 seed=self.settings.seed * 1000 + index, label="policy", policy_hash=policy_hash)
         test_path = self.state.path("tests", f"{index:03d}-policy.mcap")
         test_ctrl = PolicyController(self.spec, policy, policy_hash, "test")
-        test = await self._fly(test_ctrl, "test", test_path, seed=self.settings["seed"] * 1000 + 500 + index,
+        test = await self._fly(test_ctrl, "test", test_path, seed=self.settings.seed * 1000 + 500 + index,
                                label="policy-test", policy_hash=policy_hash)
-        metrics = task_metrics(self.spec.scenario, test_ctrl, test)
-        metrics["success"] = success(self.spec, metrics, test, self.state.pid)
+        metrics = self.spec.scenario.metrics(test)
+        metrics["success"] = self.task.success(metrics, test, self.state.pid)
         metrics["test_log"] = str(test_path.relative_to(self.state.root))
         metrics["test_aborted"] = test.abort is not None
         training["consumed"] = True
@@ -260,28 +208,26 @@ class Campaign:
         starts = np.array([i.states[0] for i in infos if len(i.states)])
         pid_log = self.state.path("tests", "pid.mcap")
         pid_head = run_dataset([pid_log], self.spec, head=PID_MODEL_HORIZONS * self.spec.horizon) if pid_log.exists() else None
-        if self.settings.get("model_data", "all") == "all":
-            # The learned policies' test dives are real transitions too, and the only ones from the
-            # cruise regime (the 12-30 s training window starts slow): the dynamics model learns from
-            # them, a training horizon's worth of each, so that they do not drown the learning dives.
-            parts = [run_dataset(sorted(self.state.root.glob("tests/*-policy.mcap")), self.spec,
-                                 max_per_log=self.spec.horizon)]
-            if pid_head is not None:
-                # The PID baseline is a real dive of the same vehicle, the only one that leaves the
-                # surface and reaches cruise before any policy does: its first two training horizons
-                # (start, dive, acceleration) teach the model how the fins act at speed. The policy
-                # is found by PILCO (its gains enter only with policy_init = "pid", below).
-                parts.append(pid_head)
-            for more, more_infos in parts:
-                data = tuple(np.concatenate([a, b]) for a, b in zip(data, more))  # type: ignore[assignment]
-                infos += more_infos
-        start_from = warm_start_iteration(self.state.episodes, self.state.trainings,
-                                          self.settings.get("warm_start", "last"), iteration)
+        # The learned policies' test dives are real transitions too, and the only ones from the
+        # cruise regime (the training window starts slow): the dynamics model learns from them, a
+        # training horizon's worth of each, so that they do not drown the learning dives.
+        parts = [run_dataset(sorted(self.state.root.glob("tests/*-policy.mcap")), self.spec,
+                             max_per_log=self.spec.horizon)]
+        if pid_head is not None:
+            # The PID baseline is a real dive of the same vehicle, the only one that leaves the
+            # surface and reaches cruise before any policy does: its first two training horizons
+            # (start, dive, acceleration) teach the model how the fins act at speed. The policy
+            # is found by PILCO (its gains enter only with policy_init = "pid", below).
+            parts.append(pid_head)
+        for more, more_infos in parts:
+            data = tuple(np.concatenate([a, b]) for a, b in zip(data, more))  # type: ignore[assignment]
+            infos += more_infos
+        start_from = warm_start_iteration(self.state.episodes, self.state.trainings, self.recipe.warm_start, iteration)
         previous = _or_latest(self.state.root / "policies" / f"params-{start_from:03d}.npz")
         previous_gp = _or_latest(self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz")
         used = [f"{i.path.name}: {i.note}" for i in infos]
         imitate = None
-        if self.settings.get("policy_init") == "pid" and not previous.exists() and pid_head is not None:
+        if self.recipe.policy_init == "pid" and not previous.exists() and pid_head is not None:
             # The first policy starts from a linear fit of the PID baseline's commands at the start
             # of its dive (the same transitions the model learns from), not from a random draw.
             (pid_x, pid_u, _), _ = pid_head
@@ -290,14 +236,10 @@ class Campaign:
         watcher = asyncio.create_task(self.flyer.watch_health(stop, self.state.path("link-health.jsonl")))
         try:
             learner, report = await asyncio.to_thread(
-                train_policy, self.spec, data, starts, seed=self.settings["seed"] * 100 + iteration,
+                train_policy, self.spec, data, starts, self.recipe, seed=self.settings.seed * 100 + iteration,
                 previous_params=load_params(previous) if previous.exists() else None,
-                previous_hyper=load_hyper(previous_gp) if previous_gp.exists() else None, limits=self.limits,
-                breach_threshold=self.settings["breach_threshold"], policy_maxiter=self.settings["policy_maxiter"],
-                policy_seconds=self.settings.get("policy_seconds", POLICY_TIME_BUDGET_S),
-                limit_penalty=self.settings.get("limit_penalty", LIMIT_PENALTY),
-                obs_noise=measurement_noise(infos) if self.settings.get("policy_noise", True) else None,
-                imitate=imitate, revive_saturated=bool(self.settings.get("revive_saturated", False)),
+                previous_hyper=load_hyper(previous_gp) if previous_gp.exists() else None,
+                obs_noise=measurement_noise(infos) if self.recipe.policy_noise else None, imitate=imitate,
             )  # fmt: skip
         except NumericalError as exc:
             # A numerical failure loses nothing: it is recorded as a refused training (no policy),
@@ -331,11 +273,9 @@ class Campaign:
 
     async def _fly(self, controller: Controller, phase: str, path: Path, *, seed: int, label: str,
                    policy_hash: str | None = None) -> EpisodeResult:
-        duration = self.spec.scenario.training.duration_s if phase == "train" else self.spec.scenario.envelope.max_duration_s
-        if self.spec.scenario.kind == "path" and phase == "test" and self.spec.scenario.path is not None:
-            duration = self.spec.scenario.path.duration_s
+        duration = self.spec.scenario.duration_s(phase)
         meta = {"scenario": self.spec.scenario.name, "controller": label, "phase": phase, "policy_hash": policy_hash,
-                "campaign_seed": self.settings["seed"], "seed": seed}
+                "campaign_seed": self.settings.seed, "seed": seed}
         return await self.flyer.fly(controller, duration_s=duration, log_path=path, seed=seed, metadata=meta)
 
     def _record(self, index: int, kind: str, path: Path, result: EpisodeResult, training: dict[str, Any] | None,
@@ -357,8 +297,7 @@ class Campaign:
             "train_seconds": training["total_seconds"] if training else None,
             self.metric: (metrics or {}).get(self.metric),
         }
-        if self.spec.scenario.kind in ("waypoint", "depth"):
-            row["reached_all_targets"] = (metrics or {}).get("reached_all_targets") if metrics else None
+        row.update({k: None for k in self.task.metric_names if k not in row})
         if metrics:
             row.update({k: v for k, v in metrics.items() if k not in row})
         self.state.episodes.append(row)
@@ -383,12 +322,12 @@ class Campaign:
         best_success = min(successes, key=lambda e: e[self.metric]) if successes else None
         return {
             "scenario": self.spec.scenario.name,
-            "seed": self.settings["seed"],
+            "seed": self.settings.seed,
             "metric": self.metric,
             "episodes": self.state.episodes,
             "first_success_episode": self.first_success(),
             "pid": self.state.pid,
             "pilco_best": best_success or best,
-            "paper": PAPER.get(self.spec.scenario.name),
+            "paper": self.spec.scenario.paper.as_dict(self.metric),
         }
 

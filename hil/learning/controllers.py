@@ -14,8 +14,7 @@ import numpy as np
 
 from firmware_iface.messages import ActuatorCommand
 from hil.control.base import Controller
-from hil.control.factory import make_guidance
-from hil.learning.spec import LearningSpec, lag_gain
+from hil.learning.spec import LearningSpec, LearningSpecError, lag_gain
 from hil.navstate import NavState
 from hil.pilco.policy_file import NumpyPolicy, load_policy
 
@@ -26,7 +25,7 @@ class FeatureController:
     def __init__(self, spec: LearningSpec, phase: str = "train") -> None:
         self.spec = spec
         self.phase = phase
-        self.guidance = make_guidance(spec.scenario, phase)
+        self.guidance = spec.scenario.make_guidance(phase)
         self._internals: dict[str, float] = {}
         self._prev_action = spec.actions.neutral()
         self._lag = spec.actions.neutral()
@@ -42,7 +41,7 @@ class FeatureController:
     @property
     def done(self) -> bool:
         """True once the guidance reached its last target (never for path tracking)."""
-        return bool(getattr(self.guidance, "done", False))
+        return self.guidance.done
 
     def features(self, t: float, state: NavState) -> np.ndarray:
         """The policy state for time t (s) and the filtered state.
@@ -52,8 +51,7 @@ class FeatureController:
         first, which is what a disarmed vehicle had); ``lag.<action>``: its first-order lag
         (``hil.learning.spec.memory_columns``).
         """
-        ref = self.guidance.update(t, state) if self.spec.scenario.kind == "path" else self.guidance.update(state)
-        errors = ref.errors()
+        errors = self.guidance.update(t, state).errors()
         prev = dict(zip(self.spec.actions.names, self._prev_action))
         lag = dict(zip(self.spec.actions.names, self._lag))
         values = []
@@ -97,7 +95,7 @@ class PolicyController(FeatureController):
     def __init__(self, spec: LearningSpec, policy: NumpyPolicy, policy_hash: str, phase: str = "train") -> None:
         super().__init__(spec, phase)
         if policy.state_dim != spec.state_dim or policy.action_dim != spec.action_dim:
-            raise ValueError(f"policy is {policy.state_dim}->{policy.action_dim}, the scenario needs "
+            raise LearningSpecError(f"policy is {policy.state_dim}->{policy.action_dim}, the scenario needs "
                              f"{spec.state_dim}->{spec.action_dim}")
         self.policy = policy
         self.policy_hash = policy_hash

@@ -17,12 +17,16 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from hil.errors import ConfigError, HilError
+from hil.learning.settings import IDENTITY, CampaignSettings
 
 STATE_FILE = "campaign.json"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""Version 2 holds typed settings (``settings.recipe``); version 1 files are read and resumed too."""
+READABLE_VERSIONS = (1, 2)
 
 
-class RunDirError(ValueError):
+class RunDirError(HilError, ValueError):
     """The run directory holds another campaign, or its state file is unreadable."""
 
 
@@ -31,7 +35,7 @@ class RunState:
     """Settings and progress of one campaign."""
 
     root: Path
-    settings: dict[str, Any]
+    settings: CampaignSettings
     episodes: list[dict[str, Any]] = field(default_factory=list)
     trainings: list[dict[str, Any]] = field(default_factory=list)
     pid: dict[str, Any] | None = None
@@ -43,35 +47,45 @@ class RunState:
         return p
 
     @classmethod
-    def open(cls, root: Path, settings: dict[str, Any]) -> "RunState":
-        """Resume the campaign in ``root`` or start one there.
+    def open(cls, root: Path, settings: CampaignSettings | None = None) -> "RunState":
+        """Resume the campaign in ``root`` or start one there with ``settings``.
+
+        A resumed campaign flies on with the ``settings`` given (the same scenario, seed and link);
+        without them (``hil train``), with the ones it recorded.
 
         Raises:
-            RunDirError: ``root`` holds a campaign with other settings, or a broken state file.
+            RunDirError: ``root`` holds a campaign with other settings, or a broken state file, or
+                no campaign when no settings are given.
         """
         state_path = root / STATE_FILE
         if not state_path.exists():
+            if settings is None:
+                raise RunDirError(f"{root} holds no {STATE_FILE}")
             root.mkdir(parents=True, exist_ok=True)
-            state = cls(root, dict(settings))
+            state = cls(root, settings)
             state.save()
             return state
         try:
             doc = json.loads(state_path.read_text())
-            if doc.get("format_version") != FORMAT_VERSION:
-                raise RunDirError(f"{state_path}: format_version {doc.get('format_version')!r}, expected {FORMAT_VERSION}")
-            saved = doc["settings"]
-        except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+            if doc.get("format_version") not in READABLE_VERSIONS:
+                raise RunDirError(f"{state_path}: format_version {doc.get('format_version')!r}, expected one of {READABLE_VERSIONS}")
+            saved = CampaignSettings.from_dict(doc["settings"])
+        except (OSError, json.JSONDecodeError, KeyError, TypeError, ConfigError) as exc:
             raise RunDirError(f"{state_path}: unreadable campaign state ({exc}); move it away to start over") from exc
-        differing = {k for k in ("scenario", "seed", "link") if saved.get(k) != settings.get(k)}
+        if settings is None:
+            settings = saved
+        differing = {k for k in IDENTITY if getattr(saved, k) != getattr(settings, k)}
         if differing:
             raise RunDirError(f"{root} holds a campaign with other {', '.join(sorted(differing))}: "
-                              f"{ {k: saved.get(k) for k in differing} }; use another run directory")
-        saved.update({k: v for k, v in settings.items() if k not in ("scenario", "seed", "link")})
-        return cls(root, saved, doc.get("episodes", []), doc.get("trainings", []), doc.get("pid"))
+                              f"{ {k: getattr(saved, k) for k in differing} }; use another run directory")
+        state = cls(root, settings, doc.get("episodes", []), doc.get("trainings", []), doc.get("pid"))
+        if settings != saved or doc.get("format_version") != FORMAT_VERSION:
+            state.save()  # the record says what the resumed campaign flies with
+        return state
 
     def save(self) -> None:
         """Write the state atomically (a kill leaves the old or the new file, never half of one)."""
-        doc = {"format_version": FORMAT_VERSION, "settings": self.settings, "episodes": self.episodes,
+        doc = {"format_version": FORMAT_VERSION, "settings": self.settings.as_dict(), "episodes": self.episodes,
                "trainings": self.trainings, "pid": self.pid}
         tmp = self.root / (STATE_FILE + ".tmp")
         tmp.write_text(dumps(doc))

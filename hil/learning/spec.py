@@ -11,11 +11,12 @@ from firmware_iface.messages import ActuatorCommand
 from hil.navstate import NavState
 from hil.safety.config import EnvelopeConfig
 from hil.scenario import Scenario
+from hil.errors import ConfigError
 
 ACTION_FIELDS = {"propeller_rpm": "propeller_rpm", "rudder_rad": "rudder_rad", "elevator_rad": "elevator_rad"}
 
 
-class LearningSpecError(ValueError):
+class LearningSpecError(ConfigError):
     """A scenario's [policy] section cannot be learned (unknown state or action names)."""
 
 
@@ -53,11 +54,23 @@ class ActionMap:
 
 
 @dataclass(frozen=True)
+class BreachLimit:
+    """A limit on one learned state, for the predicted breach probability: breach when x < low or x > high."""
+
+    name: str
+    index: int
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
 class LearningSpec:
     """The learning problem of one scenario.
 
     Attributes:
         scenario: the scenario.
+        envelope: the safety envelope the dives fly in (the action ranges and the learning's breach
+            limits derive from it).
         state_names: the policy's (and the model's) state, e.g. (e_psi, e_theta, e_u), SI units.
         actions: the action map.
         horizon: steps of the training window (training duration x control rate).
@@ -84,6 +97,7 @@ class LearningSpec:
     """
 
     scenario: Scenario
+    envelope: EnvelopeConfig
     state_names: tuple[str, ...]
     actions: ActionMap
     horizon: int
@@ -110,6 +124,24 @@ class LearningSpec:
     def action_dim(self) -> int:
         """F."""
         return len(self.actions.names)
+
+    def breach_limits(self, pitch_limit_deg: float | None = None) -> list[BreachLimit]:
+        """The envelope's limits expressed on the learned state (documented approximations).
+
+        Pitch: theta = theta_d - e_theta, with |theta_d| small on these level courses, so a breach is
+        |e_theta| (or |e_upsilon|) beyond the pitch limit; ``pitch_limit_deg`` tightens the envelope's
+        for learning (a short horizon rewards a dive still steepening when it ends). Depth, where the
+        task holds one: z = z_d - e_z beyond the hard depth limit.
+        """
+        pitch = self.envelope.max_pitch_rad
+        if pitch_limit_deg is not None:
+            pitch = min(pitch, math.radians(pitch_limit_deg))
+        limits = [BreachLimit("pitch", self.state_names.index(n), -pitch, pitch)
+                  for n in ("e_theta", "e_upsilon") if n in self.state_names]
+        hold = self.scenario.task.reference_depth_m(self.scenario)
+        if "e_z" in self.state_names and hold is not None:
+            limits.append(BreachLimit("depth", self.state_names.index("e_z"), hold - self.envelope.hard_max_depth_m, math.inf))
+        return limits
 
 
 DEFAULT_EXTRA_STATE: tuple[str, ...] = ("q", "r", "lag.propeller_rpm")
@@ -181,6 +213,7 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         mask = tuple(tuple(n in chan[a] if a in chan else True for n in seen) for a in pol.actions)
     return LearningSpec(
         scenario=scenario,
+        envelope=envelope,
         state_names=names,
         actions=ActionMap(tuple(pol.actions), tuple(low), tuple(high)),
         horizon=horizon,

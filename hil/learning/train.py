@@ -5,6 +5,7 @@ Plain functions over arrays and files; the campaign and ``hil train`` call :func
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -14,7 +15,8 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from hil.learning.spec import LearningSpec
+from hil.learning.spec import BreachLimit, LearningSpec
+from hil.scenario.recipe import Recipe
 from hil.pilco.config import PilcoConfig
 from hil.pilco.dataset import Dataset
 from hil.pilco.gp import GPFitConfig, GPHyperparameters, GPModel, fit_gp, full_posterior
@@ -24,16 +26,6 @@ from hil.pilco.posterior import predict_np
 HELD_OUT_FRACTION = 0.1
 HELD_OUT_MAX_SUPPORT = 800
 """The held-out check conditions an exact GP on at most this many of the other transitions."""
-
-
-@dataclass(frozen=True)
-class BreachLimit:
-    """A limit on one learned state, for the predicted breach probability: breach when x < low or x > high."""
-
-    name: str
-    index: int
-    low: float
-    high: float
 
 
 @dataclass
@@ -70,39 +62,22 @@ class TrainReport:
         return dict(self.__dict__)
 
 
-POLICY_TIME_BUDGET_S = 40.0
-"""Wall-clock budget of the policy optimisation of one training, s, penalised re-optimisation
-included (the target is about 60 s per training iteration)."""
 MIN_PENALISED_BUDGET_S = 15.0
-"""The penalised re-optimisation gets what is left of the budget, but at least this, s."""
-
-
-BREACH_THRESHOLD = 0.2
-"""Predicted breach probability above which a campaign's policy is penalised, then refused (``hil
-campaign``'s default when the scenario sets none)."""
-LIMIT_PENALTY = 5.0
-"""Per-step weight of the predicted probability of leaving the envelope's limits, in every policy
-optimisation: a step surely outside costs as much as five steps at the cost's maximum. Without it
-the objective could not tell a pitch-stabilising PD-like policy from the same gains with the pitch
-signs flipped (predicted returns 28.5 and 28.6 under one model); with it, 28.6 and 60.9."""
+"""The penalised re-optimisation gets what is left of a capped budget, but at least this, s."""
 POLICY_RESTARTS = 0
-"""Random policy draws scored against the warm start before each optimisation (``PilcoConfig.policy_restarts``).
-Off: with 8, waypoint seed 1 left its propeller-off local optimum (learning-dive costs 28-47 instead
-of 40-48) but passed no test; with a start-heading spread as well, seed 0 passed none in 10 dives
-(docs/learning.md)."""
+"""Random policy draws scored against the warm start before each optimisation (``PilcoConfig.policy_restarts``);
+off for the shipped recipe (docs/learning.md, "The recipe")."""
 NOISE_GAIN_LIMIT = 0.1
 """With the measured policy-input noise: one std of an input's noise may move the linear policy's
 pre-squash output at most this much, rad (``PilcoConfig.noise_gain_limit``; about 1.5 deg of fin or
-150 rpm per input). The PID's own gains move it 0.01-0.04 rad on the noise of waypoint seed 0."""
+150 rpm per input), so that no gain amplifies sensor noise into the actuators."""
 PENALISED_WEIGHT = 20.0
 """Per-step weight of the predicted breach probability in the re-optimisation after a predicted breach."""
 
 
-def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, *, seed: int,
-                 policy_maxiter: int = 40, n_centres: int = 10,
-                 limits: list[BreachLimit] | None = None, limit_weight: float = 0.0,
-                 time_budget_s: float | None = POLICY_TIME_BUDGET_S, obs_noise: np.ndarray | None = None,
-                 revive_saturated: bool = False) -> PilcoConfig:
+def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, recipe: Recipe, *, seed: int,
+                 n_centres: int = 10, limits: list[BreachLimit] | None = None, limit_weight: float = 0.0,
+                 time_budget_s: float | None = None, obs_noise: np.ndarray | None = None) -> PilcoConfig:
     """The PILCO settings for a scenario (sparse above the scenario's limit; limits penalised if weighted;
     ``obs_noise``: (D,) variance of the noise on the state the policy acts on)."""
     return PilcoConfig(
@@ -111,10 +86,12 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         cost_target=np.asarray(spec.cost_target, float),
         cost_weights=np.diag(np.asarray(spec.cost_weights, float)),
         state_limits=tuple((lim.index, lim.low, lim.high) for lim in (limits or [])), limit_weight=limit_weight,
-        policy_inputs=spec.policy_inputs, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres, policy_maxiter=policy_maxiter, seed=seed,
+        policy_inputs=spec.policy_inputs, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres,
+        policy_maxiter=recipe.policy_iterations, seed=seed,
         policy_time_budget=time_budget_s, policy_restarts=POLICY_RESTARTS, linear_bias_limit=spec.bias_limit,
         obs_noise=obs_noise, noise_gain_limit=NOISE_GAIN_LIMIT, policy_squash=spec.policy_squash,
-        linear_mask=None if spec.policy_mask is None else np.array(spec.policy_mask, bool), revive_saturated=revive_saturated,
+        linear_mask=None if spec.policy_mask is None else np.array(spec.policy_mask, bool),
+        revive_saturated=recipe.revive_saturated,
         gp=GPFitConfig(restarts=1, sparse_threshold=spec.sparse_limit, n_inducing=min(spec.n_inducing, spec.sparse_limit), seed=seed),
     )  # fmt: skip
 
@@ -158,61 +135,52 @@ def train_policy(
     spec: LearningSpec,
     data: tuple[np.ndarray, np.ndarray, np.ndarray],
     starts: np.ndarray,
+    recipe: Recipe,
     *,
     seed: int,
     previous_params: dict[str, np.ndarray] | None = None,
     previous_hyper: GPHyperparameters | None = None,
-    limits: list[BreachLimit] | None = None,
-    breach_threshold: float = 0.05,
-    policy_maxiter: int = 40,
-    policy_seconds: float = POLICY_TIME_BUDGET_S,
-    limit_penalty: float = LIMIT_PENALTY,
     obs_noise: np.ndarray | None = None,
     imitate: tuple[np.ndarray, np.ndarray] | None = None,
-    revive_saturated: bool = False,
 ) -> tuple[PilcoLearner, TrainReport]:
     """Fit the GP on all transitions, optimise the policy (warm start), predict cost and breach risk.
 
     The GP fit is warm-started from ``previous_hyper`` (the last iteration's hyperparameters) with no
     random restarts; the first fit uses the configured restarts.
-    The predicted probability of leaving ``limits`` is part of the optimised cost (``limit_penalty``
-    per step). When the predicted breach probability still passes ``breach_threshold`` the policy is
-    optimised once more with the weight ``PENALISED_WEIGHT`` (or ``limit_penalty`` if larger;
-    ``penalised``); if it is still
-    above, ``refused`` is set and the caller must not fly it. ``obs_noise``: (D,) variance of the
-    measurement noise on the policy's inputs, in every rollout (e.g. ``dataset.measurement_noise``).
+    The predicted probability of leaving the spec's breach limits (``recipe.learn_pitch_limit_deg``)
+    is part of the optimised cost (``recipe.limit_penalty`` per step). When the predicted breach
+    probability still passes ``recipe.breach_threshold`` the policy is optimised once more with the
+    weight ``PENALISED_WEIGHT`` (or the limit penalty if larger; ``penalised``); if it is still
+    above, ``refused`` is set and the caller must not fly it. ``recipe.policy_seconds`` caps the
+    optimisations (0 or None: iterations only). ``obs_noise``: (D,) variance of the measurement noise
+    on the policy's inputs, in every rollout (e.g. ``dataset.measurement_noise``).
     ``imitate``: (states, normalised actions) of a demonstration; without ``previous_params`` the
     (linear) policy starts from their least-squares fit instead of a random draw.
-    ``revive_saturated``: before each optimisation, redraw the actions saturated on one side along
-    the whole predicted rollout (``PilcoConfig.revive_saturated``).
+    ``recipe.revive_saturated``: before each optimisation, redraw the actions saturated on one side
+    along the whole predicted rollout (``PilcoConfig.revive_saturated``).
 
     Raises:
         DatasetError, NumericalError: from the PILCO library (too little data, numerical failure).
     """
     # Single-threaded BLAS: small matrices, and threads spin-waiting on a busy machine cost 100x.
     with threadpool_limits(limits=1, user_api="blas"):
-        return _train_policy(spec, data, starts, seed=seed, previous_params=previous_params,
-                             previous_hyper=previous_hyper, limits=limits, breach_threshold=breach_threshold,
-                             policy_maxiter=policy_maxiter, policy_seconds=policy_seconds,
-                             limit_penalty=limit_penalty, obs_noise=obs_noise, imitate=imitate,
-                             revive_saturated=revive_saturated)
+        return _train_policy(spec, data, starts, recipe, seed=seed, previous_params=previous_params,
+                             previous_hyper=previous_hyper, obs_noise=obs_noise, imitate=imitate)
 
 
-def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.ndarray], starts: np.ndarray, *,
-                  seed: int, previous_params: dict[str, np.ndarray] | None, previous_hyper: GPHyperparameters | None,
-                  limits: list[BreachLimit] | None, breach_threshold: float,
-                  policy_maxiter: int, policy_seconds: float, limit_penalty: float,
-                  obs_noise: np.ndarray | None,
-                  imitate: tuple[np.ndarray, np.ndarray] | None = None,
-                  revive_saturated: bool = False) -> tuple[PilcoLearner, TrainReport]:
+def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.ndarray], starts: np.ndarray,
+                  recipe: Recipe, *, seed: int, previous_params: dict[str, np.ndarray] | None,
+                  previous_hyper: GPHyperparameters | None, obs_noise: np.ndarray | None,
+                  imitate: tuple[np.ndarray, np.ndarray] | None) -> tuple[PilcoLearner, TrainReport]:
     t_start = time.perf_counter()
     x, u, x_next = data
     notes: list[str] = []
     mean0, cov0 = initial_distribution(starts)
-    budget = policy_seconds if policy_seconds > 0 else None
-    learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
-                                        limits=limits, limit_weight=limit_penalty, time_budget_s=budget,
-                                        obs_noise=obs_noise, revive_saturated=revive_saturated))
+    budget = recipe.policy_seconds or None
+    limits = spec.breach_limits(recipe.learn_pitch_limit_deg)
+    breach_threshold, limit_penalty = recipe.breach_threshold, recipe.limit_penalty
+    learner = PilcoLearner(pilco_config(spec, mean0, cov0, recipe, seed=seed, limits=limits,
+                                        limit_weight=limit_penalty, time_budget_s=budget, obs_noise=obs_noise))
     full = Dataset(spec.state_dim, spec.action_dim)
     full.add_transitions(x, u, x_next)
     learner.dataset = full
@@ -249,15 +217,16 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         notes.append(f"actions {', '.join(spec.actions.names[f] for f in learner.revived)} were saturated on one "
                      "side along the whole predicted rollout: redrawn before the optimisation")
     predicted = learner.predict()
-    p_breach, per = breach_probability(predicted, limits or [])
+    p_breach, per = breach_probability(predicted, limits)
     penalised = refused = False
     if p_breach > breach_threshold:
         penalised = True
         weight = max(PENALISED_WEIGHT, limit_penalty)  # never weaker than the first optimisation's
         notes.append(f"predicted breach {p_breach:.3f} > {breach_threshold}: re-optimised with the probability "
                      f"of leaving the limits weighted {weight:g} per step")
-        penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, seed=seed, policy_maxiter=policy_maxiter,
-                                                      limits=limits, limit_weight=weight, obs_noise=obs_noise,
+        penalised_recipe = dataclasses.replace(recipe, revive_saturated=False)  # the revive ran already
+        penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, penalised_recipe, seed=seed, limits=limits,
+                                                      limit_weight=weight, obs_noise=obs_noise,
                                                       time_budget_s=None if budget is None else
                                                       max(MIN_PENALISED_BUDGET_S, budget - res.seconds)), full)
         penalised_learner.model = model
@@ -266,7 +235,7 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         # Judge the penalised policy on the original cost, so predicted costs stay comparable.
         learner.params = penalised_learner.params
         predicted = learner.predict()
-        p_breach, per = breach_probability(predicted, limits or [])
+        p_breach, per = breach_probability(predicted, limits)
         refused = p_breach > breach_threshold
         if refused:
             notes.append(f"still {p_breach:.3f} after the penalty: refused")

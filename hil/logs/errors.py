@@ -1,9 +1,10 @@
 """The error family of the episode log layer."""
 
 from __future__ import annotations
+from hil.errors import HilError
 
 
-class LogError(Exception):
+class LogError(HilError):
     """Base of every error raised by :mod:`hil.logs`."""
 
 

@@ -26,6 +26,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from firmware_iface.messages import Telemetry
 from hil.navstate import NavState
+from hil.errors import HilError
 
 _GROUPS: dict[str, tuple[tuple[str, ...], tuple[int, ...]]] = {
     "depth": (("depth_m",), (2,)),
@@ -37,7 +38,7 @@ _GROUPS: dict[str, tuple[tuple[str, ...], tuple[int, ...]]] = {
 _ANGLES = (3, 5)  # roll and yaw wrap; pitch stays within +/-90 deg
 
 
-class NavigationError(ValueError):
+class NavigationError(HilError, ValueError):
     """The filter was given unusable input (e.g. a non-finite reading) or is not initialised."""
 
 

@@ -8,11 +8,12 @@ from dataclasses import asdict, dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
+from hil.errors import ConfigError
 
 SCHEMA_VERSION = 1
 
 
-class EnvelopeConfigError(ValueError):
+class EnvelopeConfigError(ConfigError):
     """The envelope file is unreadable, malformed or inconsistent; the vehicle must not be armed."""
 
 

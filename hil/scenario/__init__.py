@@ -9,14 +9,19 @@ Every problem is reported as a :class:`ScenarioError` naming the file, the ``[se
 and what was expected: unknown keys or sections, wrong types, missing fields, and values that
 contradict each other (a target outside the geofence, a stop radius above the switch radius).
 
-The package splits into :mod:`~hil.scenario.types` (the frozen dataclasses and the schema's
-names), :mod:`~hil.scenario._reader` (the typed TOML section reader) and
-:mod:`~hil.scenario.loader` (validation, consistency checks and loading by name or path).
+The package splits into :mod:`~hil.scenario.types` (the frozen dataclasses every kind shares),
+:mod:`~hil.scenario.recipe` (the learning recipe's knobs), :mod:`~hil.scenario._reader` (the typed
+TOML section reader), :mod:`~hil.scenario.kinds` (one module per task kind: its course, guidance,
+baseline controllers, metrics and success test) and :mod:`~hil.scenario.loader` (validation,
+consistency checks and loading by name or path).
 """
 
 from __future__ import annotations
 
+from hil.scenario.kinds import TaskKind, register, task_kind
 from hil.scenario.loader import list_scenarios, load_scenario, scenario_from_dict
+from hil.scenario.recipe import Recipe
 from hil.scenario.types import Scenario, ScenarioError
 
-__all__ = ["Scenario", "ScenarioError", "list_scenarios", "load_scenario", "scenario_from_dict"]
+__all__ = ["Recipe", "Scenario", "ScenarioError", "TaskKind", "list_scenarios", "load_scenario", "register",
+           "scenario_from_dict", "task_kind"]

@@ -1,8 +1,9 @@
 """Typed reading of scenario TOML tables into the dataclasses of :mod:`hil.scenario.types`.
 
-:class:`_Section` wraps one table: typed getters that raise :class:`ScenarioError` naming the
+:class:`Section` wraps one table: typed getters that raise :class:`ScenarioError` naming the
 file and ``[section].key``, and ``close`` to reject keys nobody asked for. The ``_read_*``
-helpers read one section each and check the values within it.
+helpers read one common section each and check the values within it; a task kind reads its own
+sections with :class:`Section` too (``hil.scenario.kinds``).
 """
 
 from __future__ import annotations
@@ -15,28 +16,22 @@ from firmware_iface.limits import MAX_FIN_ANGLE_RAD, MAX_PROPELLER_RPM
 from hil.control.actuation import ActuatorMap
 from hil.control.errors import ControllerConfigError
 from hil.control.pid import PidGains
-from hil.guidance.errors import GuidanceError
-from hil.guidance.los import LosGains
-from hil.guidance.paths import Helix, LinearRamp
+from hil.scenario.recipe import RECIPE_FIELDS, Recipe, field_type
 from hil.scenario.types import (
     ACTION_NAMES,
-    REQUIRED_LOOPS,
-    STATE_NAMES,
     ControllerSpec,
     EnvelopeSpec,
-    LosSpec,
-    PathSpec,
+    PaperResults,
     Point,
     PolicySpec,
     ScenarioError,
     StartSpec,
-    WaypointSpec,
 )
 
 _MISSING = object()
 
 
-class _Section:
+class Section:
     """A TOML table being read: typed getters, and ``close`` reports keys nobody asked for."""
 
     def __init__(self, data: Any, where: str, source: str) -> None:
@@ -130,12 +125,12 @@ class _Section:
             raise self.fail(key, f"names repeat: {value!r}")
         return tuple(value)
 
-    def sub(self, key: str, required: bool = True) -> _Section | None:
+    def sub(self, key: str, required: bool = True) -> Section | None:
         if not required and key not in self.data:
             self.used.add(key)
             return None
         where = f"[{key}]" if not self.where else f"{self.where[:-1]}.{key}]"
-        return _Section(self.raw(key), where, self.source)
+        return Section(self.raw(key), where, self.source)
 
     def close(self) -> None:
         unknown = sorted(set(self.data) - self.used)
@@ -146,7 +141,7 @@ class _Section:
             )
 
 
-def _read_start(sec: _Section) -> StartSpec:
+def _read_start(sec: Section) -> StartSpec:
     pos = sec.vector("position_m", 3)
     att = tuple(math.radians(a) for a in sec.vector("attitude_deg", 3))
     vel = sec.vector("velocity_m_s", 3, default=[0.0, 0.0, 0.0])
@@ -157,7 +152,7 @@ def _read_start(sec: _Section) -> StartSpec:
     return spec
 
 
-def _read_loops(sec: _Section) -> dict[str, PidGains]:
+def _read_loops(sec: Section) -> dict[str, PidGains]:
     loops = {}
     for name in sorted(sec.data):
         loop = sec.sub(name)
@@ -174,7 +169,7 @@ def _read_loops(sec: _Section) -> dict[str, PidGains]:
     return loops
 
 
-def _read_controller(sec: _Section, kind: str) -> ControllerSpec:
+def _read_controller(sec: Section, kind: str, required_loops: tuple[str, ...]) -> ControllerSpec:
     fin_limit = math.radians(sec.num("fin_limit_deg", positive=True))
     if fin_limit > MAX_FIN_ANGLE_RAD + 1e-12:
         raise sec.fail("fin_limit_deg", f"exceeds the protocol's {math.degrees(MAX_FIN_ANGLE_RAD):g} deg")
@@ -196,7 +191,7 @@ def _read_controller(sec: _Section, kind: str) -> ControllerSpec:
     act.close()
     feedforward = {k: ff.num(k) for k in sorted(ff.data)} if ff is not None else {}
     loops = _read_loops(loops_sec)
-    missing = [name for name in REQUIRED_LOOPS[kind] if name not in loops]
+    missing = [name for name in required_loops if name not in loops]
     if missing:
         raise ScenarioError(f"{sec.source}: [controller.loops]: a {kind} scenario needs loop(s) {', '.join(missing)}")
     sec.close()
@@ -207,7 +202,7 @@ EXTRA_STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "
 """Navigation-state fields a [policy] extra_state may name (besides ``prev.<action>`` and ``lag.<action>``)."""
 
 
-def _read_bias_limit(sec: _Section, n_actions: int) -> tuple[tuple[float, float], ...]:
+def _read_bias_limit(sec: Section, n_actions: int) -> tuple[tuple[float, float], ...]:
     """``bias_limit_deg``, as one (low, high) pair per action, rad.
 
     One entry for every action or one per action; each a limit L in 0..90 (the bias in [-L, L]) or a
@@ -235,7 +230,7 @@ def _read_bias_limit(sec: _Section, n_actions: int) -> tuple[tuple[float, float]
     return tuple(out) * (n_actions if len(values) == 1 else 1)
 
 
-def _read_channels(sec: _Section, actions: tuple[str, ...], allowed: tuple[str, ...]) -> tuple[tuple[str, tuple[str, ...]], ...]:
+def _read_channels(sec: Section, actions: tuple[str, ...], allowed: tuple[str, ...]) -> tuple[tuple[str, tuple[str, ...]], ...]:
     """``channels = {action = [input names]}``: the inputs each named action's gains may use."""
     value = sec.raw("channels")
     if not isinstance(value, dict) or not value:
@@ -253,10 +248,10 @@ def _read_channels(sec: _Section, actions: tuple[str, ...], allowed: tuple[str, 
     return tuple(out)
 
 
-def _read_policy(sec: _Section, kind: str) -> PolicySpec:
-    state = sec.names("state", STATE_NAMES[kind])
+def _read_policy(sec: Section, guidance_states: tuple[str, ...]) -> PolicySpec:
+    state = sec.names("state", guidance_states)
     actions = sec.names("actions", ACTION_NAMES)
-    memory = tuple(f"{kind}.{a}" for kind in ("prev", "lag") for a in actions)
+    memory = tuple(f"{memory}.{a}" for memory in ("prev", "lag") for a in actions)
     spec = PolicySpec(
         state_names=state, actions=actions,
         action_min=sec.vector("action_min", len(actions)), action_max=sec.vector("action_max", len(actions)),
@@ -288,7 +283,7 @@ def _read_policy(sec: _Section, kind: str) -> PolicySpec:
     return spec
 
 
-def _read_envelope(sec: _Section) -> EnvelopeSpec:
+def _read_envelope(sec: Section) -> EnvelopeSpec:
     spec = EnvelopeSpec(
         max_depth_m=sec.num("max_depth_m", positive=True),
         max_pitch_rad=math.radians(sec.num("max_pitch_deg", positive=True)),
@@ -304,42 +299,32 @@ def _read_envelope(sec: _Section) -> EnvelopeSpec:
     return spec
 
 
-def _read_path(top: _Section) -> tuple[PathSpec, LosSpec]:
-    sec, los = top.sub("path"), top.sub("los")
-    assert sec is not None and los is not None
-    try:
-        sec.text("type", choices=("helix",))
-        helix = Helix(
-            radius_m=sec.num("radius_m", positive=True), omega_rad=sec.num("omega_rad"),
-            z0_m=sec.num("z0_m"), dz_dw_m=sec.num("dz_dw_m"),
-            center_m=sec.vector("center_m", 2, default=[0.0, 0.0]),  # type: ignore[arg-type]
-        )  # fmt: skip
-        ramp = LinearRamp(sec.num("ramp_slope_per_s", positive=True), sec.num("w0", 0.0))
-        path = PathSpec(helix, ramp, sec.num("duration_s", positive=True))
-        gains = LosGains(
-            k_x=los.num("k_x", lo=0.0), k_y=los.num("k_y", lo=0.0), k_z=los.num("k_z", lo=0.0),
-            delta_y_m=los.num("delta_y_m", positive=True), delta_z_m=los.num("delta_z_m", positive=True),
-            steering=los.text("steering", "atan", choices=("atan", "tanh")),
-        )  # fmt: skip
-        spec = LosSpec(gains, los.num("max_speed_m_s", positive=True))
-    except GuidanceError as exc:
-        raise ScenarioError(f"{sec.source}: [path]/[los]: {exc}") from exc
-    sec.close()
-    los.close()
-    return path, spec
+def _read_recipe(sec: Section) -> Recipe:
+    """The recipe knobs of ``[training]``, by field name (``hil.scenario.recipe``)."""
+    values = {}
+    for f in RECIPE_FIELDS:
+        if not sec.has(f.name):
+            continue
+        meta, kind = f.metadata, field_type(f)
+        if kind is bool:
+            values[f.name] = sec.flag(f.name)
+        elif kind is str:
+            values[f.name] = sec.text(f.name, choices=meta["choices"])
+        elif kind is int:
+            values[f.name] = sec.integer(f.name, lo=int(meta["lo"] if meta["lo"] is not None else 1))
+        else:
+            value = sec.num(f.name, lo=meta["lo"])
+            if meta["hi"] is not None and value > meta["hi"]:
+                raise sec.fail(f.name, f"must be <= {meta['hi']}, got {value}")
+            values[f.name] = value
+    return Recipe(**values)
 
 
-def _read_waypoints(sec: _Section) -> WaypointSpec:
-    spec = WaypointSpec(
-        targets_m=sec.points("targets_m"),
-        desired_surge_m_s=sec.num("desired_surge_m_s", positive=True),
-        switch_radius_m=sec.num("switch_radius_m", positive=True),
-        stop_radius_m=sec.num("stop_radius_m", positive=True),
-        hold_depth_m=sec.num("hold_depth_m", None),
-    )
-    if not spec.targets_m:
-        raise sec.fail("targets_m", "needs at least one target")
-    if spec.stop_radius_m > spec.switch_radius_m:
-        raise sec.fail("stop_radius_m", f"{spec.stop_radius_m} exceeds switch_radius_m {spec.switch_radius_m}")
+def _read_paper(sec: Section | None) -> PaperResults:
+    """The optional ``[paper]`` section: the paper's PID and PILCO metric, and PILCO's episodes."""
+    if sec is None:
+        return PaperResults()
+    paper = PaperResults(sec.num("pid", None), sec.num("pilco", None),
+                         sec.integer("episodes", default=None) if sec.has("episodes") else None)
     sec.close()
-    return spec
+    return paper

@@ -11,15 +11,16 @@ from pathlib import Path as FsPath
 from typing import Any
 
 from hil.scenario._reader import (
+    Section,
     _read_controller,
     _read_envelope,
-    _read_path,
+    _read_paper,
     _read_policy,
+    _read_recipe,
     _read_start,
-    _read_waypoints,
-    _Section,
 )
-from hil.scenario.types import KINDS, Scenario, ScenarioError, TrainingSpec
+from hil.scenario.kinds import kind_names, task_kind
+from hil.scenario.types import Scenario, ScenarioError, TrainingSpec
 
 
 def _check_consistency(sc: Scenario) -> None:
@@ -29,15 +30,7 @@ def _check_consistency(sc: Scenario) -> None:
         raise ScenarioError(f"{src}: [start].position_m {start} lies outside the geofence")
     if sc.training.duration_s > env.max_duration_s:
         raise ScenarioError(f"{src}: [training].duration_s exceeds [envelope].max_duration_s")
-    if sc.path is not None and sc.path.duration_s > env.max_duration_s:
-        raise ScenarioError(f"{src}: [path].duration_s exceeds [envelope].max_duration_s")
-    for where, points in (("[guidance].targets_m", sc.targets("test")), ("[training].targets_m", sc.targets("train"))):
-        for p in points:
-            if not env.contains(p) or p[2] > env.max_depth_m:
-                raise ScenarioError(f"{src}: {where}: target {list(p)} lies outside the geofence or below max_depth_m")
-    hold = sc.waypoints.hold_depth_m if sc.waypoints is not None else None
-    if hold is not None and not 0.0 <= hold <= env.max_depth_m:
-        raise ScenarioError(f"{src}: [guidance].hold_depth_m {hold} outside 0..max_depth_m")
+    sc.task.check(sc)
 
 
 def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario:
@@ -46,40 +39,29 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     Raises:
         ScenarioError: any unknown, missing, mistyped or inconsistent value.
     """
-    top = _Section(data, "", source)
+    top = Section(data, "", source)
     head = top.sub("scenario")
     assert head is not None
-    kind = head.text("kind", choices=KINDS)
+    task = task_kind(head.text("kind", choices=kind_names()))
     name, description = head.text("name"), head.text("description", "")
     rate, noise = head.num("control_rate_hz", positive=True), head.num("noise_variance", lo=0.0)
     head.close()
     start = _read_start(top.sub("start"))  # type: ignore[arg-type]
-    waypoints = path = los = None
-    if kind == "path":
-        path, los = _read_path(top)
-    else:
-        waypoints = _read_waypoints(top.sub("guidance"))  # type: ignore[arg-type]
+    course = task.read_course(top)
     train = top.sub("training")
     assert train is not None
-    targets = train.points("targets_m") if kind != "path" else ()
-    if kind != "path" and not targets:
+    targets = train.points("targets_m") if task.uses_targets else ()
+    if task.uses_targets and not targets:
         raise train.fail("targets_m", "needs at least one target")
-    training = TrainingSpec(
-        train.num("duration_s", positive=True), targets,
-        exploration=train.text("exploration", "random", choices=("random", "pid")),
-        limit_penalty=train.num("limit_penalty", None, lo=0.0),
-        warm_start=train.text("warm_start", "last", choices=("last", "best")),
-        policy_init=train.text("policy_init", "random", choices=("random", "pid")),
-        breach_threshold=train.num("breach_threshold", None, lo=0.0),
-        revive_saturated=train.flag("revive_saturated", False),
-    )  # fmt: skip
+    training = TrainingSpec(train.num("duration_s", positive=True), targets, _read_recipe(train))
     train.close()
     envelope = _read_envelope(top.sub("envelope"))  # type: ignore[arg-type]
-    policy = _read_policy(top.sub("policy"), kind)  # type: ignore[arg-type]
-    controller = _read_controller(top.sub("controller"), kind)  # type: ignore[arg-type]
+    policy = _read_policy(top.sub("policy"), task.guidance_states)  # type: ignore[arg-type]
+    controller = _read_controller(top.sub("controller"), task.name, task.required_loops)  # type: ignore[arg-type]
+    paper = _read_paper(top.sub("paper", required=False))
     top.close()
-    sc = Scenario(name, kind, description, source, rate, noise, start, training, envelope, policy,
-                  controller, waypoints, path, los)  # fmt: skip
+    sc = Scenario(name, task, description, source, rate, noise, start, training, envelope, policy,
+                  controller, course, paper)  # fmt: skip
     _check_consistency(sc)
     return sc
 

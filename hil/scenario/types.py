@@ -1,36 +1,32 @@
-"""Validated scenario values: frozen dataclasses, the scenario kinds and their state/action/loop names.
+"""Validated scenario values: frozen dataclasses shared by every task kind.
 
-Angles are held in radians (``_rad``); every other field names its unit.
+Angles are held in radians (``_rad``); every other field names its unit. What a kind adds (its
+course: waypoints, a path) is the kind's own dataclass, held in :attr:`Scenario.course`.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from hil.control.actuation import ActuatorMap
+from hil.control.errors import ControllerConfigError
 from hil.control.pid import PidGains
-from hil.guidance.los import LosGains
-from hil.guidance.paths import Helix, LinearRamp, TimedPath
+from hil.errors import ConfigError
+from hil.scenario.recipe import Recipe
+
+if TYPE_CHECKING:
+    from hil.control.base import Controller
+    from hil.episode.states import EpisodeResult
+    from hil.guidance.base import Guidance
+    from hil.scenario.kinds.base import TaskKind
 
 Point = tuple[float, float, float]
-KINDS = ("waypoint", "depth", "path")
-STATE_NAMES = {
-    "waypoint": ("e_psi", "e_theta", "e_u", "e_z"),
-    "depth": ("e_psi", "e_theta", "e_u", "e_z"),
-    "path": ("e_mu", "e_upsilon", "e_chi", "e_psi", "e_theta"),
-}
-"""Policy-state names each kind's guidance provides (``WaypointReference``/``LosReference.errors``)."""
 ACTION_NAMES = ("propeller_rpm", "rudder_rad", "elevator_rad", "thrust_n", "pitch_moment_nm", "yaw_moment_nm")
-REQUIRED_LOOPS = {
-    "waypoint": ("speed", "heading", "pitch"),
-    "depth": ("speed", "heading", "pitch", "depth"),
-    "path": ("speed", "elevation", "azimuth"),
-}
 
 
-class ScenarioError(ValueError):
+class ScenarioError(ConfigError):
     """A scenario file is missing, unreadable, or has a bad, missing, unknown or inconsistent value."""
 
 
@@ -46,60 +42,27 @@ class StartSpec:
 
 
 @dataclass(frozen=True)
-class WaypointSpec:
-    """Test targets (m), desired surge (m/s), switch/stop radii (m), optional depth to hold (m)."""
-
-    targets_m: tuple[Point, ...]
-    desired_surge_m_s: float
-    switch_radius_m: float
-    stop_radius_m: float
-    hold_depth_m: float | None
-
-
-@dataclass(frozen=True)
-class PathSpec:
-    """The path-tracking reference: a helix with a linear ramp w(t), over ``duration_s`` (s)."""
-
-    helix: Helix
-    ramp: LinearRamp
-    duration_s: float
-
-    def timed_path(self) -> TimedPath:
-        """The helix with its time law."""
-        return TimedPath(self.helix, self.ramp)
-
-
-@dataclass(frozen=True)
-class LosSpec:
-    """LOS gains and the cap on the desired speed (m/s)."""
-
-    gains: LosGains
-    max_speed_m_s: float
-
-
-@dataclass(frozen=True)
 class TrainingSpec:
-    """Learning episodes: length (s) and, for waypoint kinds, the training targets (m); and the
-    scenario's defaults for ``hil campaign`` (its options override them).
-
-    Attributes:
-        exploration: the opening dives, "random" actuation or the "pid" baseline perturbed.
-        limit_penalty: per-step weight of the predicted breach probability (None: the CLI's default).
-        warm_start: each optimisation starts from the "last" policy or the "best" flown so far.
-        policy_init: the first linear policy, a "random" draw or a fit of the "pid" baseline's commands.
-        breach_threshold: predicted breach probability above which a policy is penalised, then
-            refused (None: the CLI's default).
-        revive_saturated: redraw a linear action saturated all along the predicted rollout.
-    """
+    """Learning episodes: length (s), the training targets (m; for kinds with targets) and the
+    campaign's recipe (``hil campaign``'s options override it)."""
 
     duration_s: float
-    targets_m: tuple[Point, ...]
-    exploration: str = "random"
-    limit_penalty: float | None = None
-    warm_start: str = "last"
-    policy_init: str = "random"
-    breach_threshold: float | None = None
-    revive_saturated: bool = False
+    targets_m: tuple[Point, ...] = ()
+    recipe: Recipe = field(default_factory=Recipe)
+
+
+@dataclass(frozen=True)
+class PaperResults:
+    """The paper's reported results for this scenario (the ``[paper]`` section; None: not reported):
+    the PID's and PILCO's task metric, and the episodes PILCO needed."""
+
+    pid: float | None = None
+    pilco: float | None = None
+    episodes: int | None = None
+
+    def as_dict(self, metric: str) -> dict[str, Any]:
+        """For ``summary.json``: the metric's name with the values."""
+        return {"metric": metric, "pid": self.pid, "pilco": self.pilco, "episodes": self.episodes}
 
 
 @dataclass(frozen=True)
@@ -161,10 +124,11 @@ class ControllerSpec:
 
 @dataclass(frozen=True)
 class Scenario:
-    """One validated scenario. ``waypoints`` is set for kinds waypoint/depth, ``path``/``los`` for path."""
+    """One validated scenario. ``task`` is its kind (``hil.scenario.kinds``), ``course`` what that
+    kind reads from the file beyond the common sections (its targets, its path)."""
 
     name: str
-    kind: str
+    task: TaskKind
     description: str
     source: str
     control_rate_hz: float
@@ -174,23 +138,56 @@ class Scenario:
     envelope: EnvelopeSpec
     policy: PolicySpec
     controller: ControllerSpec
-    waypoints: WaypointSpec | None = None
-    path: PathSpec | None = None
-    los: LosSpec | None = None
+    course: Any
+    paper: PaperResults = field(default_factory=PaperResults)
+
+    @property
+    def kind(self) -> str:
+        """The task kind's name (``waypoint``, ``depth``, ``path``...)."""
+        return self.task.name
 
     @property
     def dt_s(self) -> float:
         """Control period 1 / control_rate_hz, s."""
         return 1.0 / self.control_rate_hz
 
-    def targets(self, phase: str = "test") -> tuple[Point, ...]:
-        """Targets of ``phase`` ("test" or "train"); empty for a path scenario.
+    def duration_s(self, phase: str = "test") -> float:
+        """Planned length of a dive of ``phase``: the training window, or the kind's test course, s.
 
         Raises:
             ScenarioError: an unknown phase.
         """
-        if phase not in ("test", "train"):
-            raise ScenarioError(f"phase must be 'test' or 'train', got {phase!r}")
-        if self.waypoints is None:
-            return ()
-        return self.training.targets_m if phase == "train" else self.waypoints.targets_m
+        return self.training.duration_s if _phase(phase) == "train" else self.task.test_duration_s(self)
+
+    def make_guidance(self, phase: str = "test") -> Guidance:
+        """The kind's guidance law on the ``phase`` ("test" or "train") course."""
+        return self.task.make_guidance(self, _phase(phase))
+
+    def make_controller(self, kind: str = "pid", phase: str = "test") -> Controller:
+        """A fresh baseline controller ``kind`` (one of the kind's ``controllers``) on the ``phase`` course.
+
+        Raises:
+            ControllerConfigError: a controller the kind does not build, or loops or terms it needs are missing.
+        """
+        if kind not in self.task.controllers:
+            raise ControllerConfigError(f"controller kind {kind!r} not available for a {self.kind} scenario "
+                                        f"(choose from {', '.join(self.task.controllers)})")
+        return self.task.make_controller(self, kind, _phase(phase))
+
+    def metrics(self, result: EpisodeResult) -> dict[str, Any]:
+        """The kind's task metrics of a dive."""
+        return self.task.metrics(self, result)
+
+    def targets(self, phase: str = "test") -> tuple[Point, ...]:
+        """Targets of ``phase`` ("test" or "train"); empty for a kind without targets (a path).
+
+        Raises:
+            ScenarioError: an unknown phase.
+        """
+        return self.training.targets_m if _phase(phase) == "train" else self.task.test_targets(self)
+
+
+def _phase(phase: str) -> str:
+    if phase not in ("test", "train"):
+        raise ScenarioError(f"phase must be 'test' or 'train', got {phase!r}")
+    return phase

@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 
-from hil.control import make_controller
 from hil.navstate import NavState
 from hil.scenario import load_scenario
 
@@ -20,8 +19,8 @@ def fly(name: str, kind: str = "pid") -> tuple[float | None, np.ndarray, list[fl
     sc = load_scenario(name)
     plant = plant_module.Plant()
     plant.reset(eta=sc.start.eta, nu=sc.start.nu)
-    ctl = make_controller(sc, kind)
-    duration = sc.path.duration_s if sc.path is not None else sc.envelope.max_duration_s
+    ctl = sc.make_controller(kind)
+    duration = sc.duration_s("test")
     etas, dists = [], []
     for k in range(round(duration / sc.dt_s)):
         t = k * sc.dt_s

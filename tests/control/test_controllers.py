@@ -8,7 +8,7 @@ import math
 import pytest
 
 from firmware_iface.messages import ActuatorCommand
-from hil.control import Controller, ControllerConfigError, ControlTimeError, make_controller, make_guidance
+from hil.control import Controller, ControllerConfigError, ControlTimeError
 from hil.guidance import LosPathTracking, WaypointGuidance
 from hil.navstate import NavState
 from hil.scenario import Scenario, load_scenario
@@ -22,8 +22,7 @@ def state(x=0.0, y=0.0, z=5.0, psi=0.0, theta=0.0, u=1.2, **kw) -> NavState:  # 
 
 
 def with_targets(sc: Scenario, targets) -> Scenario:  # type: ignore[no-untyped-def]
-    assert sc.waypoints is not None
-    return dataclasses.replace(sc, waypoints=dataclasses.replace(sc.waypoints, targets_m=tuple(targets)))
+    return dataclasses.replace(sc, course=dataclasses.replace(sc.course, targets_m=tuple(targets)))
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +42,7 @@ def path() -> Scenario:
 
 def test_every_scenario_has_a_controller_satisfying_the_protocol() -> None:
     for name in ("waypoint", "depth", "depth3", "path"):
-        ctl = make_controller(load_scenario(name))
+        ctl = load_scenario(name).make_controller()
         assert isinstance(ctl, Controller)
         sc = load_scenario(name)
         cmd = ctl(0.0, NavState.from_eta_nu(sc.start.eta, sc.start.nu))
@@ -54,20 +53,20 @@ def test_every_scenario_has_a_controller_satisfying_the_protocol() -> None:
 @pytest.mark.parametrize("name", ["waypoint", "depth"])
 def test_target_to_starboard_gives_negative_rudder(name: str) -> None:
     sc = with_targets(load_scenario(name), [(50.0, 20.0, 5.0)])  # ahead and to the right (east) of north
-    assert make_controller(sc)(0.0, state(psi=0.0)).rudder_rad < 0
+    assert sc.make_controller()(0.0, state(psi=0.0)).rudder_rad < 0
     port = with_targets(load_scenario(name), [(50.0, -20.0, 5.0)])
-    assert make_controller(port)(0.0, state(psi=0.0)).rudder_rad > 0
+    assert port.make_controller()(0.0, state(psi=0.0)).rudder_rad > 0
 
 
 def test_waypoint_target_deeper_gives_positive_elevator(waypoint: Scenario) -> None:
     deeper = with_targets(waypoint, [(50.0, 0.0, 15.0)])
-    assert make_controller(deeper)(0.0, state(z=5.0)).elevator_rad > 0
+    assert deeper.make_controller()(0.0, state(z=5.0)).elevator_rad > 0
     shallower = with_targets(waypoint, [(50.0, 0.0, 1.0)])
-    assert make_controller(shallower)(0.0, state(z=5.0)).elevator_rad < 0
+    assert shallower.make_controller()(0.0, state(z=5.0)).elevator_rad < 0
 
 
 def test_depth_cascade_dives_when_shallow_and_climbs_when_deep(depth: Scenario) -> None:
-    ctl = make_controller(depth)  # hold depth 5 m
+    ctl = depth.make_controller()  # hold depth 5 m
     assert ctl(0.0, state(x=0, y=0, z=1.0, psi=math.pi / 4)).elevator_rad > 0
     ctl.reset()
     assert ctl(0.0, state(x=0, y=0, z=9.0, psi=math.pi / 4)).elevator_rad < 0
@@ -75,7 +74,7 @@ def test_depth_cascade_dives_when_shallow_and_climbs_when_deep(depth: Scenario) 
 
 
 def test_speed_loop_pushes_when_slow(waypoint: Scenario) -> None:
-    ctl = make_controller(waypoint)
+    ctl = waypoint.make_controller()
     slow = ctl(0.0, state(u=0.5, z=10.0, x=-50.0, y=-50.0, psi=math.pi / 4)).propeller_rpm
     ctl.reset()
     fast = ctl(0.0, state(u=1.9, z=10.0, x=-50.0, y=-50.0, psi=math.pi / 4)).propeller_rpm
@@ -83,7 +82,7 @@ def test_speed_loop_pushes_when_slow(waypoint: Scenario) -> None:
 
 
 def test_done_gives_a_neutral_command(waypoint: Scenario) -> None:
-    ctl = make_controller(with_targets(waypoint, [(10.0, 0.0, 5.0)]))
+    ctl = with_targets(waypoint, [(10.0, 0.0, 5.0)]).make_controller()
     cmd = ctl(0.0, state(x=9.5, z=5.0))
     assert ctl.done
     assert (cmd.propeller_rpm, cmd.rudder_rad, cmd.elevator_rad) == (0.0, 0.0, 0.0)
@@ -92,14 +91,14 @@ def test_done_gives_a_neutral_command(waypoint: Scenario) -> None:
 
 
 def test_training_phase_uses_the_training_target(waypoint: Scenario) -> None:
-    guidance = make_guidance(waypoint, phase="train")
+    guidance = waypoint.make_guidance(phase="train")
     assert isinstance(guidance, WaypointGuidance)
     assert guidance.targets == ((40.0, 40.0, 10.0),)
 
 
 @pytest.mark.parametrize("kind", ["pid", "pid-autopilot"])
 def test_los_controllers_steer_back_to_the_helix(path: Scenario, kind: str) -> None:
-    guid = make_guidance(path)
+    guid = path.make_guidance()
     assert isinstance(guid, LosPathTracking)
     t = 20.0
     p, v = guid.timed_path.position(t), guid.timed_path.velocity(t)
@@ -109,7 +108,7 @@ def test_los_controllers_steer_back_to_the_helix(path: Scenario, kind: str) -> N
     # Without the elevator trim feed-forward, which holds the elevator nose-up at this speed.
     ff = {**path.controller.feedforward, "elevator_trim_rad_m2_s2": 0.0}
     path = dataclasses.replace(path, controller=dataclasses.replace(path.controller, feedforward=ff))
-    ctl = make_controller(path, kind)
+    ctl = path.make_controller(kind)
     cmd = ctl(t, state(x=starboard[0], y=starboard[1], z=starboard[2], psi=chi, u=0.94))
     assert cmd.rudder_rad > 0  # turn to port, towards the path
     ctl.reset()
@@ -121,7 +120,7 @@ def test_los_controllers_steer_back_to_the_helix(path: Scenario, kind: str) -> N
 
 
 def test_time_must_increase(waypoint: Scenario) -> None:
-    ctl = make_controller(waypoint)
+    ctl = waypoint.make_controller()
     ctl(1.0, state())
     with pytest.raises(ControlTimeError):
         ctl(1.0, state())
@@ -131,15 +130,15 @@ def test_time_must_increase(waypoint: Scenario) -> None:
 
 def test_factory_rejects_unknown_kinds_and_missing_loops(waypoint: Scenario, path: Scenario) -> None:
     with pytest.raises(ControllerConfigError, match="pid-autopilot"):
-        make_controller(waypoint, "pid-autopilot")
+        waypoint.make_controller("pid-autopilot")
     loops = {k: v for k, v in path.controller.loops.items() if k != "heading"}
     broken = dataclasses.replace(path, controller=dataclasses.replace(path.controller, loops=loops))
     with pytest.raises(ControllerConfigError, match="heading"):
-        make_controller(broken, "pid-autopilot")
+        broken.make_controller("pid-autopilot")
     ff = {k: v for k, v in path.controller.feedforward.items() if k != "yaw_r"}
     broken = dataclasses.replace(path, controller=dataclasses.replace(path.controller, feedforward=ff))
     with pytest.raises(ControllerConfigError, match="yaw_r"):
-        make_controller(broken)
+        broken.make_controller()
 
 
 def test_elevator_trim_feedforward_grows_as_speed_falls() -> None:

@@ -40,8 +40,10 @@ def test_waypoint_matches_the_paper() -> None:
     assert sc.start.nu == pytest.approx((0.5, 0, 0, 0, 0, 0))
     assert sc.targets("test") == ((30.0, 30.0, 10.0), (90.0, 100.0, 10.0))
     assert sc.targets("train") == ((40.0, 40.0, 10.0),) and sc.training.duration_s == 12.0
-    assert sc.waypoints is not None and sc.waypoints.desired_surge_m_s == 1.2
-    assert (sc.waypoints.switch_radius_m, sc.waypoints.stop_radius_m) == (3.0, 1.0)
+    assert sc.course.desired_surge_m_s == 1.2
+    assert (sc.course.switch_radius_m, sc.course.stop_radius_m) == (3.0, 1.0)
+    assert sc.duration_s("test") == 400.0 and sc.duration_s("train") == 12.0
+    assert (sc.paper.pid, sc.paper.pilco, sc.paper.episodes) == (240.2, 113.8, 25)
     assert sc.envelope.max_heading_change_rad == pytest.approx(math.pi)
     assert sc.policy.state_names == ("e_psi", "e_theta", "e_u") and sc.policy.sparse_gp_limit == 400 and sc.policy.inducing_points == 200
     assert sc.policy.actions == ("propeller_rpm", "elevator_rad", "rudder_rad")
@@ -52,7 +54,7 @@ def test_depth_variants_match_the_paper() -> None:
     assert sc.policy.state_names == ("e_psi", "e_theta", "e_u", "e_z") and sc.policy.sparse_gp_limit == 400
     assert sc.targets("train") == ((40.0, 40.0, 5.0),)
     assert sc.targets("test") == ((30.0, 30.0, 5.0), (90.0, 100.0, 5.0))
-    assert sc.waypoints is not None and sc.waypoints.hold_depth_m == 5.0
+    assert sc.kind == "depth" and sc.course.hold_depth_m == 5.0
     three = load_scenario("depth3")
     assert three.targets("test") == ((30.0, 30.0, 5.0), (70.0, 70.0, 3.0), (90.0, 100.0, 5.0))
 
@@ -61,10 +63,10 @@ def test_path_matches_the_paper() -> None:
     sc = load_scenario("path")
     assert sc.control_rate_hz == 10.0 and sc.noise_variance == 0.001
     assert sc.start.eta == pytest.approx((60, 3, 1, 0, 0, 3 * math.pi / 4))
-    assert sc.path is not None and sc.los is not None
-    assert sc.path.timed_path().position(0.0) == pytest.approx([60.0, 0.0, 2.0])
-    assert sc.path.duration_s == 100.0 and sc.training.duration_s == 20.0
-    assert (sc.los.gains.delta_y_m, sc.los.gains.k_y, sc.los.max_speed_m_s) == (150.0, 1.0, 2.5)
+    assert sc.kind == "path"
+    assert sc.course.timed_path().position(0.0) == pytest.approx([60.0, 0.0, 2.0])
+    assert sc.course.duration_s == 100.0 and sc.training.duration_s == 20.0 and sc.duration_s("test") == 100.0
+    assert (sc.course.gains.delta_y_m, sc.course.gains.k_y, sc.course.max_speed_m_s) == (150.0, 1.0, 2.5)
     assert sc.policy.state_names == ("e_mu", "e_upsilon", "e_chi") and sc.policy.sparse_gp_limit == 200
     assert sc.targets("test") == ()
 
@@ -73,7 +75,7 @@ def test_load_by_path_and_a_user_copy(tmp_path: Path) -> None:
     copy_path = tmp_path / "mine.toml"
     copy_path.write_text(shipped("waypoint").replace("desired_surge_m_s = 1.2", "desired_surge_m_s = 1.0"))
     sc = load_scenario(copy_path)
-    assert sc.waypoints is not None and sc.waypoints.desired_surge_m_s == 1.0
+    assert sc.course.desired_surge_m_s == 1.0
     assert sc.source == str(copy_path)
     assert load_scenario(str(copy_path)).name == "waypoint"
 
@@ -114,7 +116,7 @@ BROKEN = [
     ("waypoint", "training.duration_s", 1000.0, r"duration_s exceeds \[envelope\]\.max_duration_s"),
     ("waypoint", "start.position_m", [0.0, 0.0], r"\[start\]\.position_m: expected 3 numbers, got 2"),
     ("waypoint", "start.position_m", [-500.0, 0.0, 0.0], r"\[start\]\.position_m .* outside the geofence"),
-    ("waypoint", "scenario.kind", "hover", r"\[scenario\]\.kind: must be one of waypoint, depth, path"),
+    ("waypoint", "scenario.kind", "hover", r"\[scenario\]\.kind: must be one of depth, path, waypoint"),
     ("waypoint", "scenario.control_rate_hz", 0.0, r"control_rate_hz: must be > 0"),
     ("waypoint", "scenario.noise_variance", -0.1, r"noise_variance: must be >= 0"),
     ("waypoint", "policy.state", ["e_psi", "e_chi", "e_u"], r"unknown name 'e_chi'"),

@@ -27,7 +27,7 @@ def test_azimuth_and_elevation_conventions() -> None:
 
 def test_heading_error_is_wrapped() -> None:
     g = WaypointGuidance([(-100.0, -10.0, 0.0)], 1.2)
-    ref = g.update(at(0, 0, 0, psi=math.radians(170)))
+    ref = g.update(0.0, at(0, 0, 0, psi=math.radians(170)))
     # Target at about -174 deg; 170 -> -174 is a 16 deg turn to starboard, not 344 to port.
     assert ref.e_psi == pytest.approx(math.radians(16.0), abs=math.radians(0.5))
     assert -math.pi < ref.e_psi <= math.pi
@@ -35,32 +35,32 @@ def test_heading_error_is_wrapped() -> None:
 
 def test_errors_and_hold_depth() -> None:
     g = WaypointGuidance([(50.0, 0.0, 3.0)], 1.2, hold_depth_m=5.0)
-    ref = g.update(at(0, 0, 1.0, theta=0.1, u=0.7))
+    ref = g.update(0.0, at(0, 0, 1.0, theta=0.1, u=0.7))
     assert ref.z_d == 5.0 and ref.e_z == pytest.approx(4.0)
     assert ref.e_u == pytest.approx(0.5)
     assert ref.e_theta == pytest.approx(ref.theta_d - 0.1)
     assert set(ref.errors()) == {"e_psi", "e_theta", "e_u", "e_z"}
-    assert g.reference(12.0, at(0, 0, 1.0, theta=0.1, u=0.7)) == ref  # the shared (t, state) form
-    assert WaypointGuidance([(50.0, 0.0, 3.0)], 1.2).update(at(0, 0, 1.0)).z_d == 3.0
+    assert g.update(12.0, at(0, 0, 1.0, theta=0.1, u=0.7)) == ref  # t does not move the sequence
+    assert WaypointGuidance([(50.0, 0.0, 3.0)], 1.2).update(0.0, at(0, 0, 1.0)).z_d == 3.0
 
 
 def test_switches_within_three_metres_and_stops_within_one() -> None:
     g = WaypointGuidance([(30.0, 30.0, 10.0), (90.0, 100.0, 10.0)], 1.2)
-    ref = g.update(at(30.0 - 3.01, 30.0, 10.0))
+    ref = g.update(0.0, at(30.0 - 3.01, 30.0, 10.0))
     assert ref.index == 0 and not ref.switched
-    ref = g.update(at(30.0 - 2.99, 30.0, 10.0))
+    ref = g.update(0.0, at(30.0 - 2.99, 30.0, 10.0))
     assert ref.index == 1 and ref.switched and not ref.done
     assert ref.target == (90.0, 100.0, 10.0)
-    assert not g.update(at(90.0, 100.0 - 1.01, 10.0)).done  # inside 3 m of the last: no switch, not done
-    assert g.update(at(90.0, 100.0 - 0.99, 10.0)).done
-    assert g.update(at(0, 0, 0)).done  # latched
+    assert not g.update(0.0, at(90.0, 100.0 - 1.01, 10.0)).done  # inside 3 m of the last: no switch, not done
+    assert g.update(0.0, at(90.0, 100.0 - 0.99, 10.0)).done
+    assert g.update(0.0, at(0, 0, 0)).done  # latched
     g.reset()
     assert g.index == 0 and not g.done
 
 
 def test_several_targets_inside_the_radius_switch_in_one_update() -> None:
     g = WaypointGuidance([(0, 0, 0), (1, 0, 0), (50, 0, 0)], 1.0)
-    ref = g.update(at(0.5, 0, 0))
+    ref = g.update(0.0, at(0.5, 0, 0))
     assert ref.index == 2
 
 

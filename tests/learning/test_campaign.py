@@ -10,8 +10,7 @@ from pathlib import Path
 from click.testing import CliRunner
 
 from hil.cli import main
-from hil.learning.train import BREACH_THRESHOLD
-from hil.scenario import load_scenario
+from hil.scenario import Recipe, load_scenario
 from hil.logs import read_episode
 from hil.pilco.policy_file import load_policy
 
@@ -52,7 +51,7 @@ def test_campaign_runs_and_resumes(tmp_path: Path) -> None:
     assert policy_row["train_seconds"] > 0 and 0.0 <= policy_row["breach_probability"] <= 1.0
     assert "first_success_episode" in summary
     settings = json.loads((run / "campaign.json").read_text())["settings"]
-    assert settings["policy_seconds"] == 0.0, "on the embedded plant the optimiser is bounded by iterations only"
+    assert settings["recipe"]["policy_seconds"] == 0.0, "on the embedded plant the optimiser is bounded by iterations only"
     assert (run / "plots" / "cost.png").stat().st_size > 1000
 
     # The dive's log names the policy it flew, and that policy file is kept and verifies.
@@ -120,7 +119,7 @@ def test_in_the_field_the_operator_is_asked_first_and_a_no_arms_nothing(tmp_path
     assert "stays disarmed" in result.output
     doc = json.loads((run / "campaign.json").read_text())
     assert doc["episodes"] == [] and doc["pid"] is None and not (run / "tests").exists()
-    assert doc["settings"]["policy_seconds"] == 40.0, "in the field the wait between dives is capped"
+    assert doc["settings"]["recipe"]["policy_seconds"] == 40.0, "in the field the wait between dives is capped"
 
 
 def test_a_training_that_fails_numerically_explores_instead_and_the_next_starts_from_the_last_good_one(
@@ -165,8 +164,8 @@ def test_the_scenario_file_sets_the_campaign_recipe_and_the_command_line_overrid
     _campaign(scenario, run, 2, "--policy-init", "pid")
     doc = json.loads((run / "campaign.json").read_text())
     assert [e["controller"] for e in doc["episodes"]] == ["pid-perturbed", "policy"]
-    assert {k: doc["settings"][k] for k in ("explore", "limit_penalty", "warm_start", "policy_init")} == {
-        "explore": "pid", "limit_penalty": 1.0, "warm_start": "best", "policy_init": "pid"}
+    assert {k: doc["settings"]["recipe"][k] for k in ("exploration", "limit_penalty", "warm_start", "policy_init")} == {
+        "exploration": "pid", "limit_penalty": 1.0, "warm_start": "best", "policy_init": "pid"}
     assert read_episode(run / doc["episodes"][0]["log"]).metadata["controller"] == "pid-perturbed"
     report = json.loads((run / "reports" / "train-001.json").read_text())
     assert any("least-squares fit of 40 demonstrated actions" in n for n in report["notes"]), report["notes"]
@@ -174,9 +173,10 @@ def test_the_scenario_file_sets_the_campaign_recipe_and_the_command_line_overrid
     other = tmp_path / "other"
     _campaign(scenario, other, 1, "--explore", "random", "--limit-penalty", "3")
     doc = json.loads((other / "campaign.json").read_text())
-    assert doc["episodes"][0]["controller"] == "random" and doc["settings"]["limit_penalty"] == 3.0
-    assert doc["settings"]["breach_threshold"] == BREACH_THRESHOLD, "set by neither: the default"
-    assert doc["settings"]["revive_saturated"] is load_scenario(str(scenario)).training.revive_saturated
+    recipe = doc["settings"]["recipe"]
+    assert doc["episodes"][0]["controller"] == "random" and recipe["limit_penalty"] == 3.0
+    assert recipe["breach_threshold"] == Recipe().breach_threshold, "set by neither: the default"
+    assert recipe["revive_saturated"] is load_scenario(str(scenario)).training.recipe.revive_saturated is True
     rbf = tmp_path / "depth-rbf.toml"
     rbf.write_text(scenario.read_text().replace('policy_kind = "linear"', 'policy_kind = "rbf"')
                    .replace("channels =", "# channels ="))

@@ -7,6 +7,7 @@ import dataclasses
 import json
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -14,7 +15,6 @@ from click.testing import CliRunner
 
 from hil.cli import main
 from hil.commands.compose import make_link
-from hil.control.factory import make_controller
 from hil.episode.session import run_dive
 from hil.learning.controllers import ExploreController, PerturbedBaselineController
 from hil.learning.dataset import (
@@ -25,12 +25,13 @@ from hil.learning.dataset import (
     transitions,
 )
 from hil.learning.runstate import RunDirError, RunState, warm_start_iteration
-from hil.learning.spec import LearningSpecError, learning_spec, saturating_cost
-from hil.learning.train import BreachLimit, breach_probability, initial_distribution
+from hil.learning.settings import CampaignSettings
+from hil.learning.spec import BreachLimit, LearningSpecError, learning_spec, saturating_cost
+from hil.learning.train import breach_probability, initial_distribution
 from hil.logs import read_episode
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import load_envelope, tightened_by
-from hil.scenario import ScenarioError, load_scenario
+from hil.scenario import Recipe, ScenarioError, load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +102,7 @@ def pid_log(tmp_path_factory, spec) -> Path:  # type: ignore[no-untyped-def]
     path = tmp_path_factory.mktemp("dives") / "pid.mcap"
     sc = spec.scenario
     link = make_link("sil:", scenario=sc, seed=4)
-    asyncio.run(run_dive(link, make_controller(sc, "pid"), tightened_by(load_envelope(), sc.envelope),
+    asyncio.run(run_dive(link, sc.make_controller("pid"), tightened_by(load_envelope(), sc.envelope),
                          rate_hz=sc.control_rate_hz, duration_s=8.0, log_path=path, metadata={},
                          nav_noise=NavNoise.uniform(sc.noise_variance)))
     return path
@@ -247,16 +248,34 @@ def test_initial_distribution_has_a_floor() -> None:
 
 
 def test_run_state_resumes_and_refuses_another_campaign(tmp_path: Path) -> None:
-    s = RunState.open(tmp_path, {"scenario": "waypoint", "seed": 1, "link": "sil:", "max_episodes": 3})
+    def settings(**kw: Any) -> CampaignSettings:
+        return CampaignSettings(**{"scenario": "waypoint", "scenario_file": "waypoint", "seed": 1, **kw})
+
+    s = RunState.open(tmp_path, settings(episodes=3))
     s.episodes.append({"index": 0})
     s.save()
-    again = RunState.open(tmp_path, {"scenario": "waypoint", "seed": 1, "link": "sil:", "max_episodes": 5})
-    assert again.episodes == [{"index": 0}] and again.settings["max_episodes"] == 5
+    again = RunState.open(tmp_path, settings(episodes=5, recipe=Recipe(limit_penalty=2.0)))
+    assert again.episodes == [{"index": 0}] and again.settings.episodes == 5
+    assert RunState.open(tmp_path).settings == again.settings, "without settings: the recorded ones"
     with pytest.raises(RunDirError, match="seed"):
-        RunState.open(tmp_path, {"scenario": "waypoint", "seed": 2, "link": "sil:"})
+        RunState.open(tmp_path, settings(seed=2))
     (tmp_path / "campaign.json").write_text("{ broken")
     with pytest.raises(RunDirError, match="unreadable"):
-        RunState.open(tmp_path, {"scenario": "waypoint", "seed": 1, "link": "sil:"})
+        RunState.open(tmp_path, settings())
+
+
+def test_a_version_1_run_directory_resumes_with_its_settings(tmp_path: Path) -> None:
+    v1 = {"scenario": "depth", "scenario_file": "depth", "seed": 2, "link": "sil:", "max_episodes": 8, "n_random": 2,
+          "explore": "pid", "policy_init": "random", "revive_saturated": True, "stop_on_success": False,
+          "breach_threshold": 0.2, "policy_maxiter": 40, "policy_seconds": 0.0, "limit_penalty": 1.0,
+          "learn_pitch_limit_deg": None, "warm_start": "best", "on_refusal": "random", "policy_noise": True, "yes": True}
+    (tmp_path / "campaign.json").write_text(json.dumps({"format_version": 1, "settings": v1, "episodes": [{"index": 0}],
+                                                        "trainings": [], "pid": None}))
+    state = RunState.open(tmp_path)
+    assert state.settings.episodes == 8 and state.settings.random_episodes == 2 and state.settings.seed == 2
+    assert state.settings.recipe == Recipe(exploration="pid", revive_saturated=True, limit_penalty=1.0,
+                                           warm_start="best", policy_seconds=0.0)
+    assert state.episodes == [{"index": 0}]
 
 
 def test_dive_with_a_broken_policy_file_is_a_clear_error(tmp_path: Path) -> None:
@@ -264,7 +283,8 @@ def test_dive_with_a_broken_policy_file_is_a_clear_error(tmp_path: Path) -> None
     bad.write_text(json.dumps({"format": "mullaya-pilco-policy", "version": 1}))
     result = CliRunner().invoke(main, ["dive", "--scenario", "waypoint", "--controller", "policy", "--policy", str(bad),
                                        "--log-dir", str(tmp_path / "logs")])
-    assert result.exit_code != 0 and "Traceback" not in result.output
+    assert result.exit_code == 1 and isinstance(result.exception, SystemExit), result.exception
+    assert result.output.startswith("Error: PolicyFile") and len(result.output.strip().splitlines()) == 1, result.output
     assert "policy" in result.output.lower()
     assert not (tmp_path / "logs").exists()
 
@@ -274,32 +294,28 @@ def test_summary_ranks_a_completed_test_before_a_short_aborted_one(tmp_path: Pat
 
     sc = load_scenario("path")
     spec = learning_spec(sc, load_envelope())
-    state = RunState.open(tmp_path / "run", {"scenario": "path", "seed": 0})
+    state = RunState.open(tmp_path / "run", CampaignSettings("path", "path"))
     state.episodes = [
         {"index": 2, "controller": "policy", "rmse_m": 2.2, "test_aborted": True},  # cut short at 10 s
         {"index": 3, "controller": "policy", "rmse_m": 6.6, "test_aborted": False},
         {"index": 4, "controller": "policy", "rmse_m": 7.0, "test_aborted": False},
     ]
-    camp = Campaign(state, spec, flyer=None, hooks=CampaignHooks(), envelope_pitch_rad=0.7, envelope_depth_m=20.0)  # type: ignore[arg-type]
+    camp = Campaign(state, spec, flyer=None, hooks=CampaignHooks())  # type: ignore[arg-type]
     assert camp.summary()["pilco_best"]["index"] == 3
 
 
 def test_a_learning_pitch_limit_tightens_the_penalty_and_breach_check_only_inward(tmp_path: Path) -> None:
-    from hil.learning.campaign import Campaign, CampaignHooks
-
-    spec = learning_spec(load_scenario("waypoint"), load_envelope())
-
-    def pitch_limit(settings: dict, envelope_deg: float) -> float:
-        state = RunState.open(tmp_path / f"run{len(list(tmp_path.iterdir()))}", {"scenario": "waypoint", "seed": 0, **settings})
-        camp = Campaign(state, spec, flyer=None, hooks=CampaignHooks(), envelope_pitch_rad=np.radians(envelope_deg),  # type: ignore[arg-type]
-                        envelope_depth_m=20.0)
-        (lim,) = [lim for lim in camp.limits if lim.name == "pitch"]
+    def pitch_limit(learn_deg: float | None, envelope_deg: float) -> float:
+        envelope = dataclasses.replace(load_envelope(), max_pitch_rad=np.radians(envelope_deg))
+        spec = learning_spec(load_scenario("waypoint"), envelope)
+        (lim,) = [lim for lim in spec.breach_limits(learn_deg) if lim.name == "pitch"]
         assert lim.low == -lim.high
         return float(np.degrees(lim.high))
 
-    assert pitch_limit({}, 45.0) == pytest.approx(45.0)
-    assert pitch_limit({"learn_pitch_limit_deg": 30.0}, 45.0) == pytest.approx(30.0)
-    assert pitch_limit({"learn_pitch_limit_deg": 60.0}, 45.0) == pytest.approx(45.0), "never wider than the envelope"
+    assert pitch_limit(None, 45.0) == pytest.approx(45.0)
+    assert pitch_limit(None, 30.0) == pytest.approx(30.0), "the envelope's, passed whole"
+    assert pitch_limit(30.0, 45.0) == pytest.approx(30.0)
+    assert pitch_limit(60.0, 45.0) == pytest.approx(45.0), "never wider than the envelope"
 
 
 def test_warm_start_is_the_best_flown_policy_and_skips_refused_ones() -> None:
@@ -362,7 +378,7 @@ def test_a_training_without_a_wall_clock_cap_repeats_exactly(explore_log: Path, 
 
     data, infos = run_dataset([explore_log], spec)
     starts = np.array([i.states[0] for i in infos])
-    runs = [train_policy(spec, data, starts, seed=3, policy_maxiter=4, policy_seconds=0.0) for _ in range(2)]
+    runs = [train_policy(spec, data, starts, Recipe(policy_iterations=4, policy_seconds=0.0), seed=3) for _ in range(2)]
     (a, ra), (b, rb) = runs
     assert set(a.params) == set(b.params)
     for key in a.params:
@@ -372,16 +388,14 @@ def test_a_training_without_a_wall_clock_cap_repeats_exactly(explore_log: Path, 
 
 
 def test_a_predicted_breach_re_optimises_with_a_heavier_penalty_then_refuses(explore_log: Path, spec) -> None:  # type: ignore[no-untyped-def]
-    from hil.learning.campaign import breach_limits
     from hil.learning.train import train_policy
 
     data, infos = run_dataset([explore_log], spec)
     starts = np.array([i.states[0] for i in infos])
-    limits = breach_limits(spec, np.radians(45.0), 20.0)
     for penalty, weighted in ((5.0, "weighted 20 per step"), (30.0, "weighted 30 per step")):
         # A threshold below zero: every policy passes it, so the re-optimisation and the refusal run.
-        _, report = train_policy(spec, data, starts, seed=3, limits=limits, breach_threshold=-1.0, policy_maxiter=2,
-                                 policy_seconds=0.0, limit_penalty=penalty)
+        recipe = Recipe(breach_threshold=-1.0, policy_iterations=2, policy_seconds=0.0, limit_penalty=penalty)
+        _, report = train_policy(spec, data, starts, recipe, seed=3)
         assert report.penalised and report.refused
         assert any(weighted in note for note in report.notes), report.notes
         assert report.policy_evals > 0 and np.isfinite(report.objective_start) and np.isfinite(report.objective_end)
@@ -400,8 +414,8 @@ def test_perturbed_pid_exploration_stays_near_the_pid_and_excites_every_actuator
                                       nav_noise=NavNoise.uniform(sc.noise_variance)))
         return result, read_episode(path)
 
-    result, log = fly(PerturbedBaselineController(spec, make_controller(sc, "pid", "train"), seed=7), "perturbed")
-    _, pid_log = fly(make_controller(sc, "pid", "train"), "pid")
+    result, log = fly(PerturbedBaselineController(spec, sc.make_controller("pid", "train"), seed=7), "perturbed")
+    _, pid_log = fly(sc.make_controller("pid", "train"), "pid")
     assert result.abort is None
     internals = log.controller_internals
     actions = np.stack([np.asarray(internals[f"a.{n}"]) for n in spec.actions.names], axis=1)
@@ -414,10 +428,10 @@ def test_perturbed_pid_exploration_stays_near_the_pid_and_excites_every_actuator
     assert depth[-1] > 1.5 and abs(depth[-1] - pid_depth[-1]) < 1.5, (depth[-1], pid_depth[-1])
     # The shipped window covers the descent and the hold (docs/learning.md, "Depth's 30 s learning
     # dive"): over its last 5 s the PID is within 0.5 m of the held depth. Over 12 s it was at 3 m.
-    assert sc.waypoints is not None and sc.waypoints.hold_depth_m is not None
+    assert sc.course.hold_depth_m is not None
     t = np.asarray(pid_log.telemetry_filtered["t_s"])
     late = pid_depth[t > t[-1] - 5.0]
-    assert late.size >= 20 and np.all(np.abs(late - sc.waypoints.hold_depth_m) < 0.5), late
+    assert late.size >= 20 and np.all(np.abs(late - sc.course.hold_depth_m) < 0.5), late
     data = episode_data(tmp_path / "perturbed.mcap", spec, smooth=False)
     assert data.transitions >= 55, data.note
     # The model learns from the commands the envelope let through: the fins as perturbed (the

@@ -1,0 +1,112 @@
+"""3D path tracking (the paper's third task): LOS guidance along a timed helix; the metric is the position RMSE."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hil.control.base import Controller
+from hil.control.los_pid import LosAutopilotPid, LosPid
+from hil.episode.states import EpisodeResult
+from hil.guidance.errors import GuidanceError
+from hil.guidance.los import LosGains, LosPathTracking
+from hil.guidance.paths import Helix, LinearRamp, TimedPath
+from hil.scenario._reader import Section
+from hil.scenario.kinds.base import TaskKind, autopilot, loop
+from hil.scenario.types import Scenario, ScenarioError
+
+
+@dataclass(frozen=True)
+class PathCourse:
+    """The ``[path]`` and ``[los]`` sections: a helix with a linear ramp w(t) over ``duration_s`` (s),
+    the LOS gains and the cap on the desired speed (m/s)."""
+
+    helix: Helix
+    ramp: LinearRamp
+    duration_s: float
+    gains: LosGains
+    max_speed_m_s: float
+
+    def timed_path(self) -> TimedPath:
+        """The helix with its time law."""
+        return TimedPath(self.helix, self.ramp)
+
+
+class PathTask(TaskKind):
+    """Track a point moving along the path; no targets, the dive runs the path's duration."""
+
+    name = "path"
+    guidance_states = ("e_mu", "e_upsilon", "e_chi", "e_psi", "e_theta")
+    required_loops = ("speed", "elevation", "azimuth")
+    controllers = ("pid", "pid-autopilot")
+    metric = "rmse_m"
+    metric_names = ("max_depth_m", "rmse_m")
+    uses_targets = False
+
+    def read_course(self, top: Section) -> PathCourse:
+        """The ``[path]`` (a helix) and ``[los]`` sections."""
+        sec, los = top.sub("path"), top.sub("los")
+        assert sec is not None and los is not None
+        try:
+            sec.text("type", choices=("helix",))
+            helix = Helix(
+                radius_m=sec.num("radius_m", positive=True), omega_rad=sec.num("omega_rad"),
+                z0_m=sec.num("z0_m"), dz_dw_m=sec.num("dz_dw_m"),
+                center_m=sec.vector("center_m", 2, default=[0.0, 0.0]),  # type: ignore[arg-type]
+            )  # fmt: skip
+            ramp = LinearRamp(sec.num("ramp_slope_per_s", positive=True), sec.num("w0", 0.0))
+            gains = LosGains(
+                k_x=los.num("k_x", lo=0.0), k_y=los.num("k_y", lo=0.0), k_z=los.num("k_z", lo=0.0),
+                delta_y_m=los.num("delta_y_m", positive=True), delta_z_m=los.num("delta_z_m", positive=True),
+                steering=los.text("steering", "atan", choices=("atan", "tanh")),
+            )  # fmt: skip
+            course = PathCourse(helix, ramp, sec.num("duration_s", positive=True), gains,
+                                los.num("max_speed_m_s", positive=True))
+        except GuidanceError as exc:
+            raise ScenarioError(f"{sec.source}: [path]/[los]: {exc}") from exc
+        sec.close()
+        los.close()
+        return course
+
+    def check(self, sc: Scenario) -> None:
+        """The path's duration within the envelope's episode length."""
+        if sc.course.duration_s > sc.envelope.max_duration_s:
+            raise ScenarioError(f"{sc.source}: [path].duration_s exceeds [envelope].max_duration_s")
+
+    def test_duration_s(self, sc: Scenario) -> float:
+        """``[path].duration_s``."""
+        return float(sc.course.duration_s)
+
+    def make_guidance(self, sc: Scenario, phase: str = "test") -> LosPathTracking:
+        """LOS path tracking (the same path for training and test: the training dive is its start)."""
+        c = sc.course
+        return LosPathTracking(c.timed_path(), c.gains, c.max_speed_m_s)
+
+    def make_controller(self, sc: Scenario, kind: str, phase: str = "test") -> Controller:
+        """``pid``: the authors' LOS-PID with feed-forward; ``pid-autopilot``: LOS on the waypoint autopilot."""
+        guidance = self.make_guidance(sc, phase)
+        if kind == "pid-autopilot":
+            return LosAutopilotPid(guidance, autopilot(sc, "autopilot_speed"), sc.dt_s)
+        return LosPid(guidance, loop(sc, "speed"), loop(sc, "elevation"), loop(sc, "azimuth"),
+                      sc.controller.feedforward, sc.controller.actuators, sc.dt_s)
+
+    def metrics(self, sc: Scenario, result: EpisodeResult) -> dict[str, Any]:
+        """Deepest point and the RMSE of the position from the moving path point."""
+        traj = np.asarray(result.trajectory, dtype=float)
+        out: dict[str, Any] = {"max_depth_m": float(traj[:, 3].max()) if traj.size else None, "rmse_m": None}
+        if traj.size:
+            path = sc.course.timed_path()
+            ref = np.array([path.position(float(t)) for t in traj[:, 0]])
+            err = np.linalg.norm(traj[:, 1:4] - ref, axis=1)
+            out["rmse_m"] = float(np.sqrt(np.mean(err**2)))
+        return out
+
+    def success(self, metrics: dict[str, Any], result: EpisodeResult, baseline: dict[str, Any] | None) -> bool:
+        """A full run (no abort) no worse than the PID's."""
+        rmse, pid_rmse = metrics.get("rmse_m"), (baseline or {}).get("rmse_m")
+        return result.abort is None and rmse is not None and pid_rmse is not None and rmse <= pid_rmse
+
+
+TASK = PathTask()
