@@ -11,6 +11,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from firmware_iface.angles import wrap_angle
 from firmware_iface.messages import Telemetry
 from sim.errors import PlantInputError
 from sim.faults import FaultSchedule
@@ -56,14 +57,6 @@ class TrueState:
     eta: tuple[float, float, float, float, float, float]
     nu: tuple[float, float, float, float, float, float]
     actuators: tuple[float, float, float]
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap an angle to (-pi, pi], rad."""
-    a = math.fmod(a + math.pi, 2.0 * math.pi)
-    if a <= 0.0:
-        a += 2.0 * math.pi
-    return a - math.pi
 
 
 class SensorSuite:

@@ -19,7 +19,7 @@ from sim.errors import SimError
 EXPECTED_ERRORS: tuple[type[BaseException], ...] = (HilError, FirmwareIfaceError, SimError, PilcoError, OSError)
 
 
-class CommandFailed(click.ClickException):
+class CommandFailed(HilError, click.ClickException):
     """An expected error, as click prints it (``Error: <type>: <message>``) with the error's exit code."""
 
     def __init__(self, exc: BaseException) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 from firmware_iface.messages import ActuatorCommand
 from hil.control.actuation import ActuatorMap
 from hil.control.pid import Pid, PidGains
-from hil.guidance.angles import wrap_to_pi
+from firmware_iface.angles import wrap_angle
 from hil.navstate import NavState
 
 
@@ -65,7 +65,7 @@ class Autopilot:
         """One step at time t (s), step dt (s), towards u_d (m/s), psi_d and theta_d (rad)."""
         _, theta_dot, psi_dot = state.euler_rates()
         e_u = u_d - state.u
-        e_psi = wrap_to_pi(psi_d - state.psi)
+        e_psi = wrap_angle(psi_d - state.psi)
         e_theta = theta_d - state.theta
         rpm = self.speed.update(e_u, dt, feedforward=self.rpm_per_m_s * u_d)
         rudder = -self.heading.update(e_psi, dt, rate=psi_dot)

@@ -1,6 +1,6 @@
 """Plant-independent guidance: waypoint line-of-sight, 3D LOS path guidance, parametrised paths."""
 
-from hil.guidance.angles import course_angles, direction_angles, flow_angles, rot_y, rot_z, wrap_to_pi
+from hil.guidance.angles import course_angles, direction_angles, flow_angles, rot_y, rot_z
 from hil.guidance.base import Guidance, Reference
 from hil.guidance.errors import GuidanceError
 from hil.guidance.los import (
@@ -46,5 +46,4 @@ __all__ = [
     "tracking_speed",
     "virtual_point_speed",
     "waypoint_angles",
-    "wrap_to_pi",
 ]

@@ -7,16 +7,11 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from firmware_iface.angles import wrap_angle
 from hil.navstate import NavState
 
 _LOW_SPEED_M_S = 0.05
 """Below this speed the course angles of the velocity are noise: fall back to the attitude."""
-
-
-def wrap_to_pi(angle: float) -> float:
-    """Smallest signed angle, rad, in (-pi, pi] (Fossen's ``ssa`` with the +pi end kept)."""
-    wrapped = math.remainder(angle, 2.0 * math.pi)  # in [-pi, pi]
-    return math.pi if wrapped == -math.pi else wrapped
 
 
 def rot_z(psi: float) -> NDArray[np.float64]:
@@ -48,7 +43,7 @@ def course_angles(state: NavState) -> tuple[float, float]:
     """
     xd, yd, zd = state.velocity_ned()
     if math.sqrt(xd * xd + yd * yd + zd * zd) < _LOW_SPEED_M_S:
-        return wrap_to_pi(state.psi), state.theta
+        return wrap_angle(state.psi), state.theta
     return direction_angles(xd, yd, zd)
 
 

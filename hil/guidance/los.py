@@ -29,7 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from hil.guidance.angles import course_angles, direction_angles, flow_angles, wrap_to_pi
+from firmware_iface.angles import wrap_angle
+from hil.guidance.angles import course_angles, direction_angles, flow_angles
 from hil.guidance.errors import GuidanceError
 from hil.guidance.paths import Path, TimedPath
 from hil.navstate import NavState
@@ -100,7 +101,7 @@ def desired_course(psi_p: float, theta_p: float, psi_r: float, theta_r: float) -
     f = cpp * spr * ctr - spp * stp * str_ + spp * ctp * cpr * ctr
     g = -spp * spr * ctr - cpp * stp * str_ + cpp * ctp * cpr * ctr
     s_ups = stp * cpr * ctr + ctp * str_
-    return wrap_to_pi(math.atan2(f, g)), math.asin(max(-1.0, min(1.0, s_ups)))
+    return wrap_angle(math.atan2(f, g)), math.asin(max(-1.0, min(1.0, s_ups)))
 
 
 def virtual_point_speed(speed_m_s: float, psi_r: float, theta_r: float, x_e: float, k_x: float) -> float:
@@ -180,15 +181,15 @@ def _reference(
     chi_d, upsilon_d = desired_course(psi_p, theta_p, psi_r, theta_r)
     chi, upsilon = course_angles(state)
     beta, alpha = flow_angles(state)
-    psi_d = wrap_to_pi(chi_d - beta)
+    psi_d = wrap_angle(chi_d - beta)
     theta_d = upsilon_d + alpha
     return LosReference(
         t=t, w=w, path_point=(float(point[0]), float(point[1]), float(point[2])),
         x_e=x_e, y_e=y_e, z_e=z_e, psi_p=psi_p, theta_p=theta_p, psi_r=psi_r, theta_r=theta_r,
         chi_d=chi_d, upsilon_d=upsilon_d, u_d=u_d, psi_d=psi_d, theta_d=theta_d,
         chi=chi, upsilon=upsilon,
-        e_chi=wrap_to_pi(chi_d - chi), e_upsilon=upsilon_d - upsilon, e_mu=u_d - state.u,
-        e_psi=wrap_to_pi(psi_d - state.psi), e_theta=theta_d - state.theta,
+        e_chi=wrap_angle(chi_d - chi), e_upsilon=upsilon_d - upsilon, e_mu=u_d - state.u,
+        e_psi=wrap_angle(psi_d - state.psi), e_theta=theta_d - state.theta,
     )  # fmt: skip
 
 

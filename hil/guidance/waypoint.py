@@ -17,7 +17,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from hil.guidance.angles import direction_angles, wrap_to_pi
+from firmware_iface.angles import wrap_angle
+from hil.guidance.angles import direction_angles
 from hil.guidance.errors import GuidanceError
 from hil.navstate import NavState
 
@@ -148,7 +149,7 @@ class WaypointGuidance:
             theta_d=theta_d,
             z_d=z_d,
             u_d=self.desired_surge_m_s,
-            e_psi=wrap_to_pi(psi_d - state.psi),
+            e_psi=wrap_angle(psi_d - state.psi),
             e_theta=theta_d - state.theta,
             e_u=self.desired_surge_m_s - state.u,
             e_z=z_d - state.z,

@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import savgol_filter
 
-from hil.learning.spec import LearningSpec, is_memory, memory_columns, wrap
+from firmware_iface.angles import wrap_angle
+from hil.learning.spec import LearningSpec, is_memory, memory_columns
 from hil.logs import EpisodeLog, LogError, read_episode
 
 
@@ -79,7 +80,7 @@ def episode_data(path: Path, spec: LearningSpec, *, smooth: bool = True) -> Epis
         raw, states = states, smooth_features(states, spec)
         diff = raw - states
         for i in spec.angle_indices:
-            diff[:, i] = wrap(diff[:, i])
+            diff[:, i] = wrap_angle(diff[:, i])
         finite = np.isfinite(diff).all(axis=1)
         if finite.any():
             residual = np.mean(diff[finite] ** 2, axis=0)
@@ -158,7 +159,7 @@ def smooth_features(states: np.ndarray, spec: LearningSpec) -> np.ndarray:
             col = out[start:stop, i]
             angle = i in spec.angle_indices
             smooth = savgol_filter(np.unwrap(col) if angle else col, window, 2, mode="interp")
-            out[start:stop, i] = wrap(smooth) if angle else smooth
+            out[start:stop, i] = wrap_angle(smooth) if angle else smooth
     return out
 
 
@@ -170,7 +171,7 @@ def transitions(data: EpisodeData, spec: LearningSpec) -> tuple[np.ndarray, np.n
     x0, u0, x1 = x[:-1][pair], u[:-1][pair], x[1:][pair].copy()
     for i in spec.angle_indices:
         # A heading error that jumps across +/-pi changed by the small wrapped amount, not 2 pi.
-        x1[:, i] = x0[:, i] + wrap(x1[:, i] - x0[:, i])
+        x1[:, i] = x0[:, i] + wrap_angle(x1[:, i] - x0[:, i])
     return x0, u0, x1
 
 

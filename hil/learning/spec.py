@@ -275,7 +275,3 @@ def saturating_cost(states: np.ndarray, spec: LearningSpec) -> np.ndarray:
     d = np.asarray(states, float) - np.asarray(spec.cost_target)
     return 1.0 - np.exp(-0.5 * np.sum(d * d * np.asarray(spec.cost_weights), axis=1))
 
-
-def wrap(a: np.ndarray | float) -> np.ndarray | float:
-    """Wrap to [-pi, pi)."""
-    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi

@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from firmware_iface.angles import wrap_angle
 from hil.logs.reader import EpisodeLog
 from hil.logs.schemas import LogLevel
 from hil.logs.summary import ErrorSeries, display_unit, state_series, tracking_errors
@@ -191,7 +192,7 @@ def _residuals(log: EpisodeLog) -> list[ErrorSeries]:
         idx = np.clip(np.searchsorted(nav["t_s"], raw["t_s"], side="right") - 1, 0, None)
         e = raw[raw_key] - nav[key][idx]
         if key == "psi" or key == "theta":
-            e = (e + np.pi) % (2 * np.pi) - np.pi
+            e = wrap_angle(e)
         out.append(ErrorSeries(key, "raw - filtered", raw["t_s"], e))
     return out
 

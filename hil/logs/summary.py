@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from firmware_iface.angles import wrap_angle
 from hil.logs.reader import EpisodeLog, Event
 from hil.logs.schemas import EXPECTED_METADATA, STATE_KEYS
 
@@ -198,7 +199,7 @@ def _hold(t_ref: np.ndarray, values: np.ndarray, t_s: np.ndarray) -> np.ndarray:
 def _error(key: str, measured: np.ndarray, reference: np.ndarray) -> np.ndarray:
     e = measured - reference
     if key in ANGLE_KEYS:
-        e = (e + np.pi) % (2 * np.pi) - np.pi  # wrap: a heading 359 deg vs 1 deg is 2 deg off
+        e = wrap_angle(e)  # a heading 359 deg vs 1 deg is 2 deg off
     return e
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from firmware_iface.angles import wrap_angle
 from firmware_iface.messages import Telemetry
 from hil.navstate import NavState
 from hil.errors import HilError
@@ -88,10 +89,6 @@ def _kinematics(x: np.ndarray) -> np.ndarray:
     ])
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
 class _Ekf(ExtendedKalmanFilter):
     """filterpy's EKF with the nonlinear state prediction of the kinematics (Euler step)."""
 
@@ -130,7 +127,7 @@ class NavigationFilter:
         if self._t is None:
             raise NavigationError("navigation filter has not been initialised")
         x = self._ekf.x[:, 0].copy()
-        x[list(_ANGLES)] = _wrap(x[list(_ANGLES)])
+        x[list(_ANGLES)] = wrap_angle(x[list(_ANGLES)])
         return NavState.from_array(x)
 
     def initialise(self, t_s: float, telemetry: Telemetry, position_guess: tuple[float, float] = (0.0, 0.0)) -> NavState:
@@ -211,12 +208,12 @@ class NavigationFilter:
         def residual(z: np.ndarray, hx: np.ndarray) -> np.ndarray:
             y = z - hx
             if angle_rows.size:
-                y[angle_rows] = _wrap(y[angle_rows])
+                y[angle_rows] = wrap_angle(y[angle_rows])
             return y
 
         self._ekf.update(np.array(values).reshape(-1, 1), lambda _x: H, lambda x: H @ x,
                          R=np.diag(variances), residual=residual)
-        self._ekf.x[list(_ANGLES), 0] = _wrap(self._ekf.x[list(_ANGLES), 0])
+        self._ekf.x[list(_ANGLES), 0] = wrap_angle(self._ekf.x[list(_ANGLES), 0])
 
     @staticmethod
     def _reject_non_finite(telemetry: Telemetry) -> None:

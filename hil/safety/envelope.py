@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from firmware_iface.angles import wrap_angle
 from firmware_iface.messages import ActuatorCommand, Telemetry
 from hil.navstate import NavState
 from hil.safety.config import EnvelopeConfig
@@ -38,11 +39,6 @@ class Intervention:
     limit: str
     reason: str
     values: dict[str, float] = field(default_factory=dict)
-
-
-def wrap_pi(a: float) -> float:
-    """Wrap an angle to [-pi, pi), rad."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def inside_polygon(north: float, east: float, polygon: tuple[tuple[float, float], ...]) -> bool:
@@ -129,7 +125,7 @@ class SafetyEnvelope:
         out: list[Intervention] = []
         if self._psi_prev is None:
             self._psi_prev = state.psi
-        self._heading_change += wrap_pi(state.psi - self._psi_prev)
+        self._heading_change += wrap_angle(state.psi - self._psi_prev)
         self._psi_prev = state.psi
         z_dot = state.velocity_ned()[2]
         z, theta, phi = state.z, state.theta, state.phi

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hil.guidance.angles import wrap_to_pi
+from firmware_iface.angles import wrap_angle
 from hil.navstate import NavState
 
 
@@ -22,7 +22,7 @@ def fly(guidance, p0, chi0: float, ups0: float, speed0: float, duration_s: float
         state = NavState(p[0], p[1], p[2], 0.0, ups, chi, speed, 0.0, 0.0, 0.0, 0.0, 0.0)
         ref = guidance.update(t, state)
         rows.append((t, ref.x_e, ref.y_e, ref.z_e, float(np.linalg.norm(p - ref.path_point)), ref.u_d))
-        chi += dt / lag_s * wrap_to_pi(ref.chi_d - chi)
+        chi += dt / lag_s * wrap_angle(ref.chi_d - chi)
         ups += dt / lag_s * (ref.upsilon_d - ups)
         speed += dt / speed_lag_s * (ref.u_d - speed)
         p = p + speed * dt * np.array(

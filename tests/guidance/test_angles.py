@@ -9,7 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from hil.guidance.angles import course_angles, direction_angles, flow_angles, rot_y, rot_z, wrap_to_pi
+from firmware_iface.angles import wrap_angle
+from hil.guidance.angles import course_angles, direction_angles, flow_angles, rot_y, rot_z
 from hil.navstate import NavState
 
 angles = st.floats(-50.0, 50.0, allow_nan=False)
@@ -17,16 +18,16 @@ angles = st.floats(-50.0, 50.0, allow_nan=False)
 
 @given(angles)
 def test_wrap_to_pi_range_and_equivalence(a: float) -> None:
-    w = wrap_to_pi(a)
+    w = wrap_angle(a)
     assert -math.pi < w <= math.pi
     k = (a - w) / (2 * math.pi)
     assert abs(k - round(k)) < 1e-9
 
 
 def test_wrap_to_pi_keeps_plus_pi_and_maps_minus_pi() -> None:
-    assert wrap_to_pi(math.pi) == math.pi
-    assert wrap_to_pi(-math.pi) == math.pi
-    assert wrap_to_pi(math.radians(190.0)) == pytest.approx(math.radians(-170.0))
+    assert wrap_angle(math.pi) == math.pi
+    assert wrap_angle(-math.pi) == math.pi
+    assert wrap_angle(math.radians(190.0)) == pytest.approx(math.radians(-170.0))
 
 
 def test_direction_angles_sign_convention() -> None:
@@ -81,3 +82,11 @@ def test_course_angles_follow_velocity_not_heading() -> None:
     # Almost still: fall back to attitude.
     still = NavState(0, 0, 0, 0, 0.2, 3.0, 0.01, 0, 0, 0, 0, 0)
     assert course_angles(still) == pytest.approx((3.0, 0.2))
+
+
+def test_wrap_angle_of_an_array_matches_the_scalar_one() -> None:
+    a = np.r_[np.linspace(-20.0, 20.0, 401), math.pi, -math.pi, 3 * math.pi]
+    w = wrap_angle(a)
+    assert w.shape == a.shape and np.all((w > -math.pi) & (w <= math.pi))
+    np.testing.assert_allclose(w, [wrap_angle(float(x)) for x in a], atol=1e-12)
+    assert wrap_angle(np.float64(0.3)) == 0.3 and isinstance(wrap_angle(np.float64(0.3)), float)

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from firmware_iface.angles import wrap_angle
 from hil.guidance import (
     GuidanceError,
     LinearRamp,
@@ -27,7 +28,6 @@ from hil.guidance import (
     steering_angles,
     tracking_speed,
     virtual_point_speed,
-    wrap_to_pi,
 )
 from hil.navstate import NavState
 
@@ -43,7 +43,7 @@ def test_desired_course_equals_composed_rotations(psi_p: float, theta_p: float, 
     chi_d, ups_d = desired_course(psi_p, theta_p, psi_r, theta_r)
     assert ups_d == pytest.approx(ups_ref, abs=1e-9)
     if math.cos(ups_ref) > 1e-6:  # azimuth undefined straight up/down
-        assert wrap_to_pi(chi_d - chi_ref) == pytest.approx(0.0, abs=1e-7)
+        assert wrap_angle(chi_d - chi_ref) == pytest.approx(0.0, abs=1e-7)
 
 
 def test_paper_eq_7_14_as_printed_is_wrong() -> None:

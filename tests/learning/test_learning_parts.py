@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from firmware_iface.angles import wrap_angle
 from hil.cli import main
 from hil.commands.compose import make_link
 from hil.episode.session import run_dive
@@ -159,7 +160,7 @@ def test_scenario_extra_state_and_a_bad_name(tmp_path: Path) -> None:
 def test_smoothing_removes_noise_but_keeps_the_motion_and_the_commands(spec) -> None:  # type: ignore[no-untyped-def]
     rng = np.random.default_rng(0)
     t = np.arange(120) * spec.dt_s
-    truth = np.stack([wrap_pi(3.0 + 0.05 * t), 0.3 * np.sin(0.5 * t), 0.5 - 0.02 * t, 0.1 * np.cos(t),
+    truth = np.stack([wrap_angle(3.0 + 0.05 * t), 0.3 * np.sin(0.5 * t), 0.5 - 0.02 * t, 0.1 * np.cos(t),
                       0.05 * t / t[-1], np.zeros_like(t)], axis=1)  # e_psi crosses +pi at t ~ 2.8 s
     noisy = truth + 0.07 * rng.standard_normal(truth.shape)
     noisy[:, 5] = rng.uniform(-1, 1, len(t))  # prev.propeller_rpm: an exact command, never smoothed
@@ -167,8 +168,8 @@ def test_smoothing_removes_noise_but_keeps_the_motion_and_the_commands(spec) -> 
     out = smooth_features(noisy, spec)
     assert np.array_equal(out[:, 5], noisy[:, 5], equal_nan=True) and np.isnan(out[60]).all()
     ok = np.isfinite(noisy).all(axis=1)
-    err_raw = np.abs(wrap_pi(noisy[ok, :5] - truth[ok, :5])).mean()
-    err_smooth = np.abs(wrap_pi(out[ok, :5] - truth[ok, :5])).mean()
+    err_raw = np.abs(wrap_angle(noisy[ok, :5] - truth[ok, :5])).mean()
+    err_smooth = np.abs(wrap_angle(out[ok, :5] - truth[ok, :5])).mean()
     assert err_smooth < 0.6 * err_raw, (err_smooth, err_raw)
     assert np.all(np.abs(out[ok, 0]) <= np.pi), "angle errors stay wrapped"
     off = smooth_features(noisy, dataclasses.replace(spec, smoothing_s=0.0))
@@ -211,10 +212,6 @@ def test_measurement_noise_is_what_smoothing_removed_pooled_by_ticks(explore_log
     # pooled by ticks: a 3x longer episode with 4x the variance
     long = dataclasses.replace(smoothed, states=np.zeros((3 * len(smoothed.states), spec.state_dim)), residual_var=4 * var)
     np.testing.assert_allclose(measurement_noise([smoothed, long]), (var + 3 * 4 * var) / 4)
-
-
-def wrap_pi(a):  # type: ignore[no-untyped-def]
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 def test_truncated_log_still_contributes_and_says_so(explore_log: Path, spec, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
