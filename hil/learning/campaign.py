@@ -295,9 +295,8 @@ class Campaign:
             "predicted_cost": training["predicted_cost"] if training else None,
             "breach_probability": training["breach_probability"] if training else None,
             "train_seconds": training["total_seconds"] if training else None,
-            self.metric: (metrics or {}).get(self.metric),
+            **{k: (metrics or {}).get(k) for k in self.task.metric_names},  # None for a dive off the test course
         }
-        row.update({k: None for k in self.task.metric_names if k not in row})
         if metrics:
             row.update({k: v for k, v in metrics.items() if k not in row})
         self.state.episodes.append(row)

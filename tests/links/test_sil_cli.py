@@ -10,9 +10,11 @@ import select
 import signal
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import IO
 
 import pytest
 
@@ -112,6 +114,41 @@ def mavproxy() -> Iterator[list[str]]:
     yield [sys.executable, "-m", "MAVProxy.mavproxy"]
 
 
+class _Output:
+    """A process's merged output, read by a thread as it comes, for waits on what it has printed."""
+
+    def __init__(self, proc: subprocess.Popen[str]) -> None:
+        assert proc.stdout is not None
+        self._chunks: list[str] = []
+        self._lock = threading.Lock()
+        self._thread = threading.Thread(target=self._read, args=(proc.stdout,), daemon=True)
+        self._thread.start()
+
+    def _read(self, stream: IO[str]) -> None:
+        for line in stream:
+            with self._lock:
+                self._chunks.append(line)
+
+    @property
+    def text(self) -> str:
+        with self._lock:
+            return "".join(self._chunks)
+
+    def wait_for(self, ready: Callable[[str], bool], timeout: float, what: str) -> None:
+        """Until ``ready(text)``, at most ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while not ready(self.text):
+            if time.monotonic() > deadline:
+                raise AssertionError(f"no {what} within {timeout} s: {self.text[-2000:]}")
+            time.sleep(0.05)
+
+
+def _armed_on_deadman(text: str) -> bool:
+    """The last heartbeat says armed, and critical: with no set-points the vehicle's deadman holds."""
+    beats = re.findall(r"HEARTBEAT \{type : 12, .*base_mode : (\d+), custom_mode : 0, system_status : (\d+)", text)
+    return bool(beats) and int(beats[-1][0]) & 128 != 0 and int(beats[-1][1]) == 5
+
+
 def test_stock_ground_station_sees_a_submarine(mavproxy: list[str], tmp_path: Path) -> None:
     proc, port = _start_sil("--depth", "3")
     gcs = subprocess.Popen(
@@ -119,26 +156,31 @@ def test_stock_ground_station_sees_a_submarine(mavproxy: list[str], tmp_path: Pa
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
         env={**os.environ, "HOME": str(tmp_path)},
     )
+    output = _Output(gcs)
     try:
         assert gcs.stdin is not None
-        time.sleep(5.0)  # MAVProxy loads its modules, then finds the vehicle
+        output.wait_for(lambda t: "Detected vehicle 1:1" in t, 60.0, "vehicle detected")
         gcs.stdin.write("status HEARTBEAT\nstatus ATTITUDE\nstatus SCALED_PRESSURE\narm throttle\n")
         gcs.stdin.flush()
-        time.sleep(2.0)
-        gcs.stdin.write("status HEARTBEAT\n")
-        gcs.stdin.flush()
-        time.sleep(1.0)  # MAVProxy prints asynchronously: give it a moment before exit
+        output.wait_for(lambda t: "COMPONENT_ARM_DISARM: ACCEPTED" in t and "SCALED_PRESSURE {" in t, 20.0, "arm answer")
+        deadline = time.monotonic() + 20.0
+        while not _armed_on_deadman(output.text) and time.monotonic() < deadline:
+            gcs.stdin.write("status HEARTBEAT\n")  # until a heartbeat says so
+            gcs.stdin.flush()
+            time.sleep(0.5)
         gcs.stdin.write("exit\n")
         gcs.stdin.flush()
         try:
-            out, _ = gcs.communicate(timeout=10.0)
+            gcs.wait(timeout=10.0)
         except subprocess.TimeoutExpired:
             gcs.kill()
-            out, _ = gcs.communicate(timeout=5.0)
+            gcs.wait(timeout=5.0)
     finally:
         if gcs.poll() is None:
             gcs.kill()
         _stop(proc)
+    output._thread.join(timeout=5.0)
+    out = output.text
     assert "Detected vehicle 1:1" in out, out[-2000:]
     beats = re.findall(r"HEARTBEAT \{type : (\d+), autopilot : \d+, base_mode : (\d+)", out)
     assert beats and all(int(t) == 12 for t, _ in beats), out[-2000:]  # MAV_TYPE_SUBMARINE

@@ -12,8 +12,7 @@ from click.testing import CliRunner
 
 from .synth import DEPTH_TARGET_M, HEADING_TARGET_RAD, state_at, write_episode
 from firmware_iface.messages import TELEMETRY_FIELDS
-from hil.commands.recover import recover_command
-from hil.commands.review import review_command
+from hil.cli import main
 from hil.logs import EpisodeLogWriter, read_episode
 from hil.logs.plots import PLOT_NAMES
 from hil.logs.summary import summarize
@@ -29,7 +28,7 @@ def dive(tmp_path_factory) -> pathlib.Path:
 
 def test_review_writes_the_pngs_and_the_csv(dive: pathlib.Path, tmp_path: pathlib.Path) -> None:
     out, csv_path = tmp_path / "plots", tmp_path / "tel.csv"
-    result = CliRunner().invoke(review_command, [str(dive), "--out", str(out), "--csv", str(csv_path)],
+    result = CliRunner().invoke(main, ["review", str(dive), "--out", str(out), "--csv", str(csv_path)],
                                 env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output
     for name in PLOT_NAMES:
@@ -92,7 +91,7 @@ def test_review_of_an_empty_log_plots_next_to_it(tmp_path) -> None:
     path = tmp_path / "bare.mcap"
     with EpisodeLogWriter(path, {"scenario": "bare"}):
         pass  # no message at all: every plot says so instead of failing
-    result = CliRunner().invoke(review_command, [str(path), "--csv", str(tmp_path / "e.csv")], env={"COLUMNS": "200"})
+    result = CliRunner().invoke(main, ["review", str(path), "--csv", str(tmp_path / "e.csv")], env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output
     out = tmp_path / "bare_review"  # the default: next to the log
     assert sorted(p.name for p in out.iterdir()) == sorted(f"{n}.png" for n in PLOT_NAMES)
@@ -105,7 +104,7 @@ def test_review_of_a_killed_log_says_recovered(tmp_path) -> None:
     full = write_episode(tmp_path / "full.mcap", 600).read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(full[: len(full) // 2])
-    result = CliRunner().invoke(review_command, [str(cut), "--no-plots"], env={"COLUMNS": "200"})
+    result = CliRunner().invoke(main, ["review", str(cut), "--no-plots"], env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output
     assert "recovered" in result.output and "yes" in result.output
 
@@ -113,17 +112,17 @@ def test_review_of_a_killed_log_says_recovered(tmp_path) -> None:
 def test_review_of_a_garbage_file_is_one_clear_line(tmp_path) -> None:
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"not an mcap file at all")
-    result = CliRunner().invoke(review_command, [str(bad)])
+    result = CliRunner().invoke(main, ["review", str(bad)])
     assert result.exit_code == 1
-    assert "Error:" in result.output and "not an MCAP file" in result.output
-    assert "Traceback" not in result.output
+    assert result.output.startswith("Error: LogCorrupt:") and "not an MCAP file" in result.output
+    assert len(result.output.strip().splitlines()) == 1 and isinstance(result.exception, SystemExit), result.exception
 
 
 def test_recover_command(tmp_path) -> None:
     full = write_episode(tmp_path / "full.mcap", 600).read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(full[: int(len(full) * 0.7)])
-    result = CliRunner().invoke(recover_command, [str(cut)])
+    result = CliRunner().invoke(main, ["recover", str(cut)])
     assert result.exit_code == 0, result.output
     out = tmp_path / "cut.recovered.mcap"
     assert "kept" in result.output and str(out) in result.output
@@ -131,9 +130,18 @@ def test_recover_command(tmp_path) -> None:
     assert not ep.recovered and ep.metadata["scenario"] == "depth_heading_step"
     assert 0 < len(ep.telemetry_raw["t_s"]) < 600
 
-    result = CliRunner().invoke(recover_command, [str(cut), "-o", str(tmp_path / "x.mcap")])
+    result = CliRunner().invoke(main, ["recover", str(cut), "-o", str(tmp_path / "x.mcap")])
     assert result.exit_code == 0 and (tmp_path / "x.mcap").exists()
 
+    # A file whose every chunk is damaged: nothing kept is an error, not a success.
+    damaged = bytearray(full)
+    for offset in range(200, len(damaged) - 200, 97):
+        damaged[offset] ^= 0xFF
+    (tmp_path / "damaged.mcap").write_bytes(bytes(damaged))
+    result = CliRunner().invoke(main, ["recover", str(tmp_path / "damaged.mcap"), "-o", str(tmp_path / "d.mcap")])
+    assert result.exit_code == 1 and "no message could be recovered" in result.output, result.output
+
     (tmp_path / "junk.mcap").write_bytes(b"junk")
-    result = CliRunner().invoke(recover_command, [str(tmp_path / "junk.mcap")])
-    assert result.exit_code == 1 and "not an MCAP file" in result.output and "Traceback" not in result.output
+    result = CliRunner().invoke(main, ["recover", str(tmp_path / "junk.mcap")])
+    assert result.exit_code == 1 and "not an MCAP file" in result.output
+    assert isinstance(result.exception, SystemExit), "an expected error, not a crash"

@@ -13,6 +13,8 @@ from hil.cli import main
 
 def _run(*args: str) -> tuple[int, str]:
     result = CliRunner().invoke(main, ["sim", *args])
+    # An expected error ends in SystemExit (click's one line), a crash in the exception itself.
+    assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
     return result.exit_code, result.output
 
 
@@ -43,7 +45,7 @@ def test_bad_input_is_one_clear_line_and_no_file(tmp_path: Path) -> None:
     ]:
         code, text = _run(*args, "--duration", "5", "--csv", str(out))
         assert code != 0
-        assert words in text and "Traceback" not in text, text
+        assert words in text and text.strip().splitlines()[-1].startswith("Error: "), text
         assert not out.exists()
 
 
