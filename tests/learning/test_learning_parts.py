@@ -286,6 +286,23 @@ def test_dive_with_a_broken_policy_file_is_a_clear_error(tmp_path: Path) -> None
     assert not (tmp_path / "logs").exists()
 
 
+def test_dive_with_a_tampered_policy_file_is_one_line_and_arms_nothing(tmp_path: Path) -> None:
+    from hil.pilco.policy_file import NumpyPolicy, save_policy
+
+    path = tmp_path / "policy.json"
+    save_policy(path, NumpyPolicy("linear", 1, 1, (), (0,), np.array([1.0]),
+                                  {"weights": np.array([[0.5]]), "bias": np.array([0.1])}))
+    doc = json.loads(path.read_text())
+    doc["arrays"]["bias"] = [0.9]  # a changed gain, the recorded hash left as it was
+    path.write_text(json.dumps(doc))
+    result = CliRunner().invoke(main, ["dive", "--scenario", "waypoint", "--controller", "policy", "--policy", str(path),
+                                       "--log-dir", str(tmp_path / "logs")])
+    assert result.exit_code == 1 and isinstance(result.exception, SystemExit), result.exception
+    assert result.output.startswith("Error: PolicyFileHashError: ") and "hash mismatch" in result.output
+    assert len(result.output.strip().splitlines()) == 1, result.output
+    assert not (tmp_path / "logs").exists()
+
+
 def test_summary_ranks_a_completed_test_before_a_short_aborted_one(tmp_path: Path) -> None:
     from hil.learning.campaign import Campaign, CampaignHooks
 
