@@ -1,29 +1,35 @@
 """The ``hil`` command (composition root: the one place in ``hil`` that may import ``sim``).
 
-Subcommands are imported only when run (or listed by ``--help``), so a quick command such as
-``hil sil`` does not pay for scipy, JAX or matplotlib at start-up.
+Subcommands are imported only when run (or asked for their own ``--help``); ``hil --help`` lists
+them from :data:`COMMANDS` without importing any, so it answers at once.
 """
 
 from __future__ import annotations
 
 import importlib
+from typing import Any
 
 import click
 
-from hil.commands.errors import ErrorHandlingGroup
-
-COMMANDS: dict[str, tuple[str, str]] = {
-    "sim": ("hil.commands.sim_run", "sim_command"),
-    "sil": ("hil.commands.sil", "sil_command"),
-    "dive": ("hil.commands.dive", "dive_command"),
-    "review": ("hil.commands.review", "review_command"),
-    "recover": ("hil.commands.recover", "recover_command"),
-    "campaign": ("hil.commands.campaign", "campaign_command"),
-    "train": ("hil.commands.campaign", "train_command"),
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "sim": ("hil.commands.sim_run", "sim_command",
+            "Run the SIL plant open loop with constant commands, starting level and..."),
+    "sil": ("hil.commands.sil", "sil_command", "Run the SIL plant as a vehicle on MAVLink or CAN."),
+    "dive": ("hil.commands.dive", "dive_command", "Run one dive (episode) and log it."),
+    "review": ("hil.commands.review", "review_command",
+               "Summarise an episode log and plot it (path, depth, attitude, commands, errors)."),
+    "recover": ("hil.commands.recover", "recover_command",
+                "Keep everything up to the last complete chunk of LOG.mcap and write it with a..."),
+    "campaign": ("hil.commands.campaign", "campaign_command",
+                 "Learn SCENARIO's controller with PILCO: explore, then train and dive, side by..."),
+    "train": ("hil.commands.campaign", "train_command",
+              "Train the next policy of the campaign in RUN_DIR from its dive logs, and report."),
 }
+"""Subcommand -> (module, attribute, the one-line summary ``hil --help`` shows; a test holds it to the
+command's own short help)."""
 
 
-class LazyGroup(ErrorHandlingGroup):
+class LazyGroup(click.Group):
     """A click group whose subcommands live in modules imported on first use; their expected errors
     end in one ``Error:`` line (``hil.commands.errors``)."""
 
@@ -35,8 +41,19 @@ class LazyGroup(ErrorHandlingGroup):
         """Import and return one subcommand (None for an unknown name)."""
         if cmd_name not in COMMANDS:
             return None
-        module, attr = COMMANDS[cmd_name]
+        module, attr, _ = COMMANDS[cmd_name]
         return getattr(importlib.import_module(module), attr)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The subcommands and their summaries, without importing them."""
+        with formatter.section("Commands"):
+            formatter.write_dl([(name, COMMANDS[name][2]) for name in self.list_commands(ctx)])
+
+    def invoke(self, ctx: click.Context) -> Any:
+        """Run the subcommand; an expected error becomes one ``Error:`` line and its exit code."""
+        from hil.commands.errors import run_with_one_line_errors
+
+        return run_with_one_line_errors(lambda: super(LazyGroup, self).invoke(ctx))
 
 
 @click.group(cls=LazyGroup)

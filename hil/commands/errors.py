@@ -7,7 +7,8 @@ cannot be read or written). Anything else is a bug and keeps its traceback.
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import TypeVar
 
 import click
 
@@ -15,6 +16,8 @@ from firmware_iface.errors import FirmwareIfaceError
 from hil.errors import ExitCode, HilError
 from hil.pilco.errors import PilcoError
 from sim.errors import SimError
+
+T = TypeVar("T")
 
 EXPECTED_ERRORS: tuple[type[BaseException], ...] = (HilError, FirmwareIfaceError, SimError, PilcoError, OSError)
 
@@ -27,14 +30,11 @@ class CommandFailed(HilError, click.ClickException):
         self.exit_code = int(getattr(exc, "exit_code", ExitCode.ERROR))
 
 
-class ErrorHandlingGroup(click.Group):
-    """A click group whose subcommands' expected errors end in one line (:class:`CommandFailed`)."""
-
-    def invoke(self, ctx: click.Context) -> Any:
-        """Run the subcommand; an expected error becomes :class:`CommandFailed`."""
-        try:
-            return super().invoke(ctx)
-        except click.ClickException:
-            raise
-        except EXPECTED_ERRORS as exc:
-            raise CommandFailed(exc) from exc
+def run_with_one_line_errors(run: Callable[[], T]) -> T:
+    """``run()``; an expected error becomes :class:`CommandFailed` (click prints its one line)."""
+    try:
+        return run()
+    except click.ClickException:
+        raise
+    except EXPECTED_ERRORS as exc:
+        raise CommandFailed(exc) from exc
