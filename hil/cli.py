@@ -22,6 +22,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
                 "Keep everything up to the last complete chunk of LOG.mcap and write it with a..."),
     "campaign": ("hil.commands.campaign", "campaign_command",
                  "Learn SCENARIO's controller with PILCO: explore, then train and dive, side by..."),
+    "sweep": ("hil.commands.sweep", "sweep_command",
+              "Run SCENARIO... x seeds x the grid's values as learning campaigns on Ray, then..."),
     "train": ("hil.commands.campaign", "train_command",
               "Train the next policy of the campaign in RUN_DIR from its dive logs, and report."),
 }

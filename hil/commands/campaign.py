@@ -27,7 +27,7 @@ from hil.commands.tables import WIDE, console_is_terminal
 from hil.control.base import Controller
 from hil.episode.session import run_dive
 from hil.episode.states import EpisodeResult
-from hil.errors import HilError
+from hil.errors import ConfigError, HilError
 from hil.learning.campaign import Campaign, CampaignHooks
 from hil.learning.plots import write_campaign_plots
 from hil.learning.runstate import RunState, dumps
@@ -51,13 +51,14 @@ class SilFlyer:
 
     field = False
 
-    def __init__(self, url: str, scenario: Scenario, envelope: EnvelopeConfig) -> None:
-        self.url, self.scenario, self.envelope = url, scenario, envelope
+    def __init__(self, url: str, scenario: Scenario, envelope: EnvelopeConfig, plant: str | None = None) -> None:
+        self.url, self.scenario, self.envelope, self.plant = url, scenario, envelope, plant
 
     async def fly(self, controller: Controller, *, duration_s: float, log_path: Path, seed: int,
                   metadata: dict[str, Any]) -> EpisodeResult:
         """One virtual-time dive."""
-        link = make_link(self.url, scenario=self.scenario, seed=seed)
+        link = make_link(self.url, scenario=self.scenario, seed=seed,
+                         params_file=Path(self.plant) if self.plant else None)
         try:
             return await run_dive(link, controller, self.envelope, rate_hz=self.scenario.control_rate_hz,
                                   duration_s=duration_s, log_path=log_path, metadata=metadata,
@@ -136,6 +137,33 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
     return scenario, tightened_by(load_envelope(envelope_file), scenario.envelope)
 
 
+def open_campaign(settings: CampaignSettings, run_dir: Path, envelope_file: Path | None = None,
+                  hooks: CampaignHooks | None = None) -> Campaign:
+    """The campaign of ``settings`` in ``run_dir`` (resumed if the directory holds it): each dive on
+    a fresh embedded plant on ``sil:``, else over one link to the vehicle, kept open.
+
+    Raises:
+        ConfigError, ScenarioError, RunDirError, LinkError: the settings do not fit, or the link.
+    """
+    scenario, envelope = _setup(settings.scenario_file, envelope_file)
+    spec = learning_spec(scenario, envelope)
+    if settings.recipe.policy_init == "pid" and spec.policy_kind != "linear":
+        raise ConfigError(f"policy_init pid fits a linear policy; {scenario.name}'s policy is {spec.policy_kind}")
+    if settings.plant is not None and not settings.embedded:
+        raise ConfigError("a plant parameter file varies the embedded SIL plant: it needs --link sil:")
+    state = RunState.open(run_dir, settings)
+    flyer = (SilFlyer(settings.link, scenario, envelope, settings.plant) if settings.embedded
+             else FieldFlyer(settings.link, scenario, envelope))
+    return Campaign(state, spec, flyer, hooks or CampaignHooks())
+
+
+def finish_campaign(campaign: Campaign, summary: dict[str, Any]) -> list[Path]:
+    """Write ``summary.json`` and the campaign's plots into its run directory; the plots' paths."""
+    root = campaign.state.root
+    (root / "summary.json").write_text(dumps(summary))
+    return write_campaign_plots(root, summary)
+
+
 @click.command("campaign")
 @click.argument("scenario_name", metavar="SCENARIO")
 @click.option("--run-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
@@ -148,32 +176,30 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
               help="Exploration dives before the first training.")
 @click.option("--stop-on-success/--all-episodes", default=False, show_default=True)
 @recipe_options
+@click.option("--plant", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
+              help="Plant parameter table TOML for the embedded SIL plant (a vehicle variant; sil: only).")
 @click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
 @click.option("--yes", is_flag=True, help="Do not ask before each dive (SIL, CI).")
-def campaign_command(scenario_name: str, run_dir: Path | None, url: str, envelope_file: Path | None,
-                     **options: Any) -> None:
+def campaign_command(scenario_name: str, run_dir: Path | None, url: str, plant: Path | None,
+                     envelope_file: Path | None, **options: Any) -> None:
     """Learn SCENARIO's controller with PILCO: explore, then train and dive, side by side with PID.
 
     The learning recipe is the scenario file's [training] section; each recipe option overrides one key.
     """
-    scenario, envelope = _setup(scenario_name, envelope_file)
-    spec = learning_spec(scenario, envelope)
+    scenario = load_scenario(scenario_name)
     recipe = scenario.training.recipe.with_overrides(**recipe_overrides(options))
-    if recipe.policy_init == "pid" and spec.policy_kind != "linear":
-        raise click.UsageError(f"--policy-init pid fits a linear policy; {scenario.name}'s policy is {spec.policy_kind}")
     source = Path(scenario_name)
     settings = CampaignSettings(
-        scenario=scenario.name, scenario_file=str(source.resolve()) if source.is_file() else scenario_name,
-        link=url, recipe=recipe, **options,
+        scenario=scenario.name,
+        scenario_file=str(source.resolve()) if source.is_file() else scenario_name,
+        link=url, recipe=recipe, plant=str(plant.resolve()) if plant else None, **options,
     ).resolved()
-    run_dir = run_dir or Path("runs") / f"{scenario.name}-s{settings.seed}"
-    state = RunState.open(run_dir, settings)
-    flyer = SilFlyer(url, scenario, envelope) if settings.embedded else FieldFlyer(url, scenario, envelope)
+    run_dir = run_dir or Path("runs") / f"{settings.scenario}-s{settings.seed}"
     console = Console(width=None if console_is_terminal() else WIDE)
-    campaign = Campaign(state, spec, flyer, CampaignHooks())
+    campaign = open_campaign(settings, run_dir, envelope_file)
     progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                         console=console, transient=True)
-    bar = progress.add_task("learning dives", total=settings.episodes, completed=len(state.episodes))
+    bar = progress.add_task("learning dives", total=settings.episodes, completed=len(campaign.state.episodes))
 
     def on_episode(row: dict[str, Any]) -> None:
         progress.advance(bar)
@@ -191,12 +217,12 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, envelop
             progress.start()
 
     campaign.hooks = CampaignHooks(on_episode=on_episode, on_stage=on_stage, confirm=confirm)
-    if state.episodes:
-        console.log(f"resuming {run_dir}: {len(state.episodes)} episodes, {len(state.trainings)} trainings done")
+    if campaign.state.episodes:
+        console.log(f"resuming {run_dir}: {len(campaign.state.episodes)} episodes, "
+                    f"{len(campaign.state.trainings)} trainings done")
     with progress:
         summary = run_stoppable(campaign.run())
-    (run_dir / "summary.json").write_text(dumps(summary))
-    plots = write_campaign_plots(run_dir, summary)
+    plots = finish_campaign(campaign, summary)
     console.print(_table(summary["episodes"], campaign.metric))
     console.print(comparison_table(summary))
     console.print(f"summary: {run_dir / 'summary.json'}; plots: {', '.join(p.name for p in plots)}")

@@ -70,23 +70,25 @@ def make_link(
     speed: float = 1.0,
     eta0: list[float] | None = None,
     nu0: list[float] | None = None,
+    params_file: Path | None = None,
 ) -> Link:
-    """The link for ``url``; for ``sil:`` a plant set up from the scenario (start, noise, rate).
+    """The link for ``url``; for ``sil:`` a plant set up from the scenario (start, noise, rate), with
+    the parameter table ``params_file`` (a vehicle variant) instead of MULLAYA's if given.
 
     Raises:
         LinkConfigError: a bad URL, or faults asked for on a real link.
     """
     scheme, _ = split_url(url)
     if scheme != "sil":
-        if faults:
+        if faults or params_file is not None:
             from firmware_iface.errors import LinkConfigError
 
-            raise LinkConfigError("faults can only be injected into the SIL plant (sil:)")
+            raise LinkConfigError("faults and plant parameters apply to the SIL plant only (sil:)")
         return open_link(url)
     variance = noise if noise is not None else (scenario.noise_variance if scenario else 0.0)
     if eta0 is None and scenario is not None:
         eta0, nu0 = sample_start(scenario, seed)
-    plant = build_plant(noise=variance, faults=faults, seed=seed, eta=eta0, nu=nu0)
+    plant = build_plant(noise=variance, faults=faults, seed=seed, eta=eta0, nu=nu0, params_file=params_file)
     options: dict[str, Any] = {"plant": plant, "realtime": realtime, "speed": speed}
     if scenario is not None:
         options["rate_hz"] = max(scenario.control_rate_hz, 10.0)

@@ -17,7 +17,7 @@ from hil.scenario.recipe import RECIPE_FIELDS, Recipe
 POLICY_TIME_BUDGET_S = 40.0
 """The cap on each training's policy optimisation on a vehicle link, s: the operator's wait between dives."""
 
-IDENTITY = ("scenario", "seed", "link")
+IDENTITY = ("scenario", "seed", "link", "plant")
 """Settings that make a run directory's campaign what it is: a resume must repeat them."""
 
 _V1_NAMES = {"max_episodes": "episodes", "n_random": "random_episodes"}
@@ -37,6 +37,8 @@ class CampaignSettings:
         random_episodes: exploration dives before the first training.
         stop_on_success: stop after the first policy that passes its test course.
         yes: do not ask before each dive (SIL, CI).
+        plant: a plant parameter table (TOML) for the embedded SIL plant, a vehicle variant (None:
+            MULLAYA's own).
         recipe: the learning recipe, the scenario's with the command line's overrides, its
             ``policy_seconds`` decided by the link (:meth:`resolved`).
     """
@@ -49,6 +51,7 @@ class CampaignSettings:
     random_episodes: int = 2
     stop_on_success: bool = False
     yes: bool = False
+    plant: str | None = None
     recipe: Recipe = field(default_factory=Recipe)
 
     def __post_init__(self) -> None:

@@ -1,0 +1,92 @@
+"""One campaign of a sweep, as a Ray worker runs it: the same code path as ``hil campaign --yes``.
+
+A job is a plain dict (it crosses process and machine boundaries): the scenario variant's TOML
+text, an optional plant table's text, the seed and episodes, the run directory, and the sweep's
+marker file. When the worker sees the marker, the run directory is on storage it shares with the
+driver and the campaign runs in place; otherwise it runs in a local copy (unpacked from the
+job's archive of what the driver already has) and returns the directory as a zip archive.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import io
+import json
+import os
+import socket
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+from typing import Any
+
+WORKER_FILE = "sweep-worker.json"
+"""In a run directory while a worker runs its campaign: host, pid and start time."""
+
+
+def thread_env(cpus: int) -> dict[str, str]:
+    """Environment that holds a campaign's BLAS and XLA threads to its ``cpus``, so that N campaigns
+    on N cores do not fight over them."""
+    n = str(max(1, cpus))
+    env = {"OMP_NUM_THREADS": n, "OPENBLAS_NUM_THREADS": n, "MKL_NUM_THREADS": n}
+    if cpus <= 1:
+        env["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false"
+    return env
+
+
+def pack(run_dir: Path) -> bytes:
+    """A run directory as zip bytes."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        for path in sorted(run_dir.rglob("*")):
+            if path.is_file():
+                zf.write(path, path.relative_to(run_dir))
+    return buf.getvalue()
+
+
+def unpack(archive: bytes, run_dir: Path) -> None:
+    """What :func:`pack` made, into ``run_dir``."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(io.BytesIO(archive)) as zf:
+        zf.extractall(run_dir)
+
+
+def run_job(job: dict[str, Any]) -> dict[str, Any]:
+    """Run (or resume) one campaign; ``{"summary": ..., "archive": bytes | None, "host": ...}``."""
+    shared = Path(job["marker"]).exists()
+    if shared:
+        return _run_in(Path(job["run_dir"]), job, shared=True)
+    with tempfile.TemporaryDirectory(prefix="hil-sweep-") as tmp:
+        local = Path(tmp) / Path(job["run_dir"]).name
+        if job.get("archive"):
+            unpack(job["archive"], local)
+        return _run_in(local, job, shared=False)
+
+
+def _run_in(run_dir: Path, job: dict[str, Any], *, shared: bool) -> dict[str, Any]:
+    from hil.commands.campaign import finish_campaign, open_campaign
+    from hil.learning.settings import CampaignSettings
+    from hil.scenario import load_scenario
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    scenario_file = run_dir / "scenario.toml"
+    scenario_file.write_text(job["scenario_toml"])
+    plant = None
+    if job.get("plant_toml") is not None:
+        plant = run_dir / "plant.toml"
+        plant.write_text(job["plant_toml"])
+    (run_dir / WORKER_FILE).write_text(json.dumps({"host": socket.gethostname(), "pid": os.getpid(),
+                                                   "started": time.time()}))
+    try:
+        scenario = load_scenario(scenario_file)
+        settings = CampaignSettings(
+            scenario=scenario.name, scenario_file=str(scenario_file.resolve()), seed=job["seed"], link="sil:",
+            episodes=job["episodes"], random_episodes=job.get("random_episodes", 2), yes=True, plant=str(plant.resolve()) if plant else None,
+            recipe=scenario.training.recipe,
+        ).resolved()
+        campaign = open_campaign(settings, run_dir)
+        summary = asyncio.run(campaign.run())
+        finish_campaign(campaign, summary)
+    finally:
+        (run_dir / WORKER_FILE).unlink(missing_ok=True)
+    return {"summary": summary, "host": socket.gethostname(), "archive": None if shared else pack(run_dir)}
