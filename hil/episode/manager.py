@@ -95,7 +95,9 @@ class EpisodeManager:
         self.state = EpisodeState.IDLE
         self.timer = LoopTimer(self.period_s)
         self.result = EpisodeResult(Outcome.PREFLIGHT_FAILED, "not started")
-        self._t0 = 0.0
+        # Episode time starts at the first telemetry of preflight; before that (the idle ->
+        # preflight step, connecting) it is 0, whatever the link's clock origin is.
+        self._t0: float | None = None
         self._armed = False
         self._last_tel: Telemetry | None = None
         self._last_rx = 0.0
@@ -186,10 +188,10 @@ class EpisodeManager:
 
     async def _ticks(self) -> tuple[Outcome, str, Intervention | None]:
         clock, period = self.link.clock, self.period_s
-        self._t0 = self.result.clock_start_s = clock.now()
+        t0 = self._t0 = self.result.clock_start_s = clock.now()
         k = 0
         while True:
-            scheduled = self._t0 + k * period
+            scheduled = t0 + k * period
             await clock.sleep_until(scheduled)
             now = clock.now()
             lateness = max(0.0, now - scheduled)
@@ -199,7 +201,7 @@ class EpisodeManager:
                 skipped = int(lateness // period)
                 self.timer.skipped_ticks += skipped
                 k += skipped
-            t = now - self._t0
+            t = now - t0
             started = time.perf_counter()
             outcome = await self._tick(t, lateness)
             self._compute_s = time.perf_counter() - started
@@ -367,6 +369,8 @@ class EpisodeManager:
             self.log.event(max(t, 0.0), level, name, message, values)
 
     def _now_rel(self) -> float:
+        if self._t0 is None:
+            return 0.0
         try:
             return max(0.0, self.link.clock.now() - self._t0)
         except RuntimeError:  # no running loop (never the case inside run())
