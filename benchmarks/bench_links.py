@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import importlib.util
+import math
 import os
 import re
 import shutil
@@ -123,7 +124,9 @@ async def _in_process(name: str, make: Callable[[object], object], url: Callable
     from sim.firmware import Firmware
     from sim.plant import Plant
 
-    vehicle = make(Firmware(Plant(), deadman_s=1e9))
+    firmware = Firmware(Plant())
+    firmware.deadman_s = math.inf  # the vehicle must not stop between two samples
+    vehicle = make(firmware)
     await vehicle.start()  # type: ignore[attr-defined]
     try:
         async with open_link(url(vehicle)) as link:
@@ -185,7 +188,8 @@ def _run_in_netns(args: argparse.Namespace) -> None:
 
 
 async def bench_sil(samples: int, idle_s: float) -> Row:
-    link = open_link("sil:", deadman_s=1e9)
+    link = open_link("sil:")
+    link.firmware.deadman_s = math.inf  # type: ignore[attr-defined]  # no stop between two samples
     async with link:
         await link.arm()
         period = 1.0 / link.rate_hz  # type: ignore[attr-defined]

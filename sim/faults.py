@@ -18,6 +18,7 @@ import math
 import re
 from dataclasses import dataclass
 
+from firmware_iface.limits import MAX_FIN_ANGLE_RAD, MAX_PROPELLER_RPM
 from sim.errors import FaultSpecError
 
 SENSORS: tuple[str, ...] = ("depth", "attitude", "rates", "dvl", "position", "actuators")
@@ -70,6 +71,8 @@ class Fault:
             raise FaultSpecError("an offset fault needs a value, e.g. offset:depth=500")
         if self.value is not None and not math.isfinite(self.value):
             raise FaultSpecError(f"fault value must be finite, got {self.value}")
+        if self.kind == "stuck" and self.value is not None:
+            _check_stuck_value(self.target, self.value)
 
     def active(self, t: float) -> bool:
         """True while the fault applies at plant time ``t``, s."""
@@ -92,6 +95,19 @@ class Fault:
         except ValueError as exc:
             raise FaultSpecError(f"cannot parse numbers in fault {spec!r}") from exc
         return cls(match["kind"], match["target"], start, end, value)
+
+
+def _check_stuck_value(target: str, value: float) -> None:
+    """A stuck actuator can only hold a position the firmware could have commanded (the wire's
+    range); the plant checks its own, tighter mechanical limits when it is given the schedule."""
+    if target == "propeller":
+        if not 0.0 <= value <= MAX_PROPELLER_RPM:
+            raise FaultSpecError(
+                f"stuck:propeller={value:g} is out of range: the propeller runs 0..{MAX_PROPELLER_RPM:g} rpm")
+    elif abs(value) > MAX_FIN_ANGLE_RAD:
+        raise FaultSpecError(
+            f"stuck:{target}={value:g} is out of range: a fin angle is in rad, "
+            f"within +/-{MAX_FIN_ANGLE_RAD:.4f} rad ({math.degrees(MAX_FIN_ANGLE_RAD):g} deg) on the wire")
 
 
 class FaultSchedule:

@@ -7,11 +7,36 @@ a valid command or :meth:`Firmware.reject_command` for one that failed validatio
 
 from __future__ import annotations
 
+import math
+
 from firmware_iface.messages import ActuatorCommand, ArmState, Telemetry, VehicleStatus
+from sim.errors import PlantInputError
 from sim.plant import Plant
 
 DEADMAN_S = 0.5
 """No valid actuator command for this long (while armed) means propeller off and fins neutral, s."""
+
+DEADMAN_RANGE_S: tuple[float, float] = (0.1, 5.0)
+"""Accepted deadman timeouts, s. Below the low end a bridge at its slowest control rates trips it
+between two good commands; above the high end it no longer stops a vehicle whose operator is
+gone before the vehicle has run far (ArduSub's pilot-input timeout is 3 s)."""
+
+
+class DeadmanRangeError(PlantInputError):
+    """A deadman timeout outside :data:`DEADMAN_RANGE_S` (or not a finite number)."""
+
+
+def check_deadman(deadman_s: float) -> float:
+    """``deadman_s`` as a float if it is within :data:`DEADMAN_RANGE_S`.
+
+    Raises:
+        DeadmanRangeError: out of range, non-finite or not a number.
+    """
+    low, high = DEADMAN_RANGE_S
+    if isinstance(deadman_s, bool) or not isinstance(deadman_s, (int, float)) or not (
+            math.isfinite(deadman_s) and low <= deadman_s <= high):
+        raise DeadmanRangeError(f"deadman timeout must be {low:g}..{high:g} s, got {deadman_s!r}")
+    return float(deadman_s)
 
 
 class Firmware:
@@ -19,12 +44,16 @@ class Firmware:
 
     Args:
         plant: the plant the firmware drives.
-        deadman_s: deadman timeout, s. ArduSub's SITL has no pilot-input timeout; this one does.
+        deadman_s: deadman timeout, s (within :data:`DEADMAN_RANGE_S`). ArduSub's SITL has no
+            pilot-input timeout; this one does.
+
+    Raises:
+        DeadmanRangeError: ``deadman_s`` is out of range.
     """
 
     def __init__(self, plant: Plant, *, deadman_s: float = DEADMAN_S) -> None:
         self.plant = plant
-        self.deadman_s = deadman_s
+        self.deadman_s = check_deadman(deadman_s)
         self._armed = False
         self._deadman = False
         self._last_command_s = 0.0

@@ -17,7 +17,7 @@ from firmware_iface.messages import ActuatorCommand, Telemetry
 from sim.actuators import FinServo, Propeller
 from sim.dynamics import make_rhs, rotation_body_to_ned
 from sim.environment import Current, CurrentConfig
-from sim.errors import PlantDiverged, PlantInputError
+from sim.errors import FaultSpecError, PlantDiverged, PlantInputError
 from sim.faults import FaultSchedule
 from sim.integrator import rk4_step
 from sim.params import VehicleParams, load_params
@@ -75,6 +75,7 @@ class Plant:
 
     Raises:
         PlantInputError: a non-positive or non-finite ``dt``.
+        FaultSpecError: a stuck actuator position beyond the mechanical limits.
     """
 
     def __init__(
@@ -96,6 +97,7 @@ class Plant:
         self._current_config = current if current is not None else CurrentConfig()
         self._seed = seed
         self._rhs = make_rhs(self.params)
+        self._check_stuck_faults()
         self.reset()
 
     def reset(self, eta: Sequence[float] | None = None, nu: Sequence[float] | None = None) -> None:
@@ -136,6 +138,18 @@ class Plant:
         self.propeller.command(command.propeller_rpm)
         self.rudder.command(command.rudder_rad)
         self.elevator.command(command.elevator_rad)
+
+    def _check_stuck_faults(self) -> None:
+        """Refuse a stuck position beyond this build's mechanical limits (it could never be reached)."""
+        limits = {"propeller": (0.0, self.params["propeller.max_rpm"]),
+                  "rudder": (-self.params["fins.max_angle"], self.params["fins.max_angle"]),
+                  "elevator": (-self.params["fins.max_angle"], self.params["fins.max_angle"])}
+        for fault in self.faults.faults:
+            if fault.kind == "stuck" and fault.value is not None:
+                low, high = limits[fault.target]
+                if not low <= fault.value <= high:
+                    raise FaultSpecError(f"stuck:{fault.target}={fault.value:g} is beyond the plant's "
+                                         f"mechanical range {low:g}..{high:g}")
 
     def _apply_stuck_faults(self) -> None:
         t = self.time_s

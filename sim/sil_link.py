@@ -122,7 +122,10 @@ class SilLink(Link):
                 plant = Plant(**kwargs)  # type: ignore[arg-type]
             except SimError as exc:
                 raise LinkConfigError(f"{url!r}: {exc}") from exc
-        self.firmware = Firmware(plant, deadman_s=deadman_s)
+        try:
+            self.firmware = Firmware(plant, deadman_s=deadman_s)
+        except SimError as exc:
+            raise LinkConfigError(f"{url!r}: {exc}") from exc
         self.rate_hz = rate_hz
         self.realtime = realtime
         self.speed = speed

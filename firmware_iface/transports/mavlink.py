@@ -16,7 +16,7 @@ from firmware_iface.link import Link
 from firmware_iface.messages import ActuatorCommand
 from firmware_iface.registry import split_url
 from firmware_iface.transports import mavlink_profile as profile
-from firmware_iface.transports.mavlink_io import MavEndpoint, Message, mavlink2, signing_key
+from firmware_iface.transports.mavlink_io import MavEndpoint, Message, check_device, mavlink2, signing_key
 
 log = logging.getLogger(__name__)
 
@@ -50,7 +50,7 @@ class MavlinkLink(Link):
             raise LinkConfigError(f"{url!r} is not a mavlink: URL (e.g. mavlink:udpout:127.0.0.1:14550)")
         if source_system == 255:
             raise LinkConfigError("system id 255 belongs to ground stations; the bridge needs its own")
-        self.device = device
+        self.device = check_device(device)
         self.source_system = source_system
         self.target_system = target_system
         self._key = None if signing_key is None else _key(signing_key)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import hashlib
 import logging
+import re
 from collections.abc import Callable
 from typing import Any, TypeAlias
 
@@ -31,6 +32,32 @@ _QUEUE_SIZE = 4096
 _MAX_BATCH = 64
 _MAX_DATAGRAM = 1400
 """Bytes per write at most, so a batch stays within one Ethernet frame on a real network."""
+
+
+DEVICE_FORMS = ("udpin:HOST:PORT", "udpout:HOST:PORT", "udp:HOST:PORT", "tcp:HOST:PORT", "tcpin:HOST:PORT",
+                "/dev/SERIAL[,BAUD]", "COMn[,BAUD]")
+"""The pymavlink connection strings a link or vehicle accepts."""
+
+_NET_DEVICE = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):(?P<host>[^:\s]*):(?P<port>[0-9]{1,5})$")
+_SERIAL_DEVICE = re.compile(r"^(/dev/[^\s,]+|COM[0-9]+)(,(?P<baud>[0-9]+))?$", re.IGNORECASE)
+
+
+def check_device(device: str) -> str:
+    """``device`` if it is a connection string of one of :data:`DEVICE_FORMS`.
+
+    pymavlink treats any string it does not recognise as a serial port name (and fails with an
+    unrelated error, or opens a file), so the forms are checked here first.
+
+    Raises:
+        LinkConfigError: any other string.
+    """
+    net = _NET_DEVICE.match(device) if isinstance(device, str) else None
+    if net is not None and net["host"] and int(net["port"]) <= 65535:
+        return device
+    if isinstance(device, str) and _SERIAL_DEVICE.match(device):
+        return device
+    raise LinkConfigError(
+        f"bad MAVLink connection string {device!r}; expected one of {', '.join(DEVICE_FORMS)}")
 
 
 def signing_key(key: bytes | str) -> bytes:
@@ -59,12 +86,15 @@ class MavEndpoint:
         link_id: signing link id (0..255).
         on_message: called on the loop thread with each accepted message.
         on_bad: called with a reason for each datagram part that failed to parse or verify.
+
+    Raises:
+        LinkConfigError: ``device`` is not one of :data:`DEVICE_FORMS`.
     """
 
     def __init__(self, device: str, *, source_system: int, source_component: int,
                  on_message: Callable[[Message], None], on_bad: Callable[[str], None],
                  key: bytes | None = None, link_id: int = 0) -> None:
-        self.device = device
+        self.device = check_device(device)
         self.source_system = source_system
         self.source_component = source_component
         self.key = key

@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import itertools
+import math
 from collections.abc import AsyncIterator, Coroutine
 from dataclasses import dataclass
 from typing import Any
@@ -37,10 +38,16 @@ def run(coro: Coroutine[Any, Any, Any], timeout: float = 20.0) -> Any:
 
 
 class SpyFirmware(Firmware):
-    """A Firmware that records every command it was asked to apply."""
+    """A Firmware that records every command it was asked to apply.
 
-    def __init__(self, plant: Plant, **kwargs: Any) -> None:
+    ``deadman=False`` switches the deadman off (a test that must stay armed and applying without
+    a steady command stream); no configuration of the real firmware can do that.
+    """
+
+    def __init__(self, plant: Plant, *, deadman: bool = True, **kwargs: Any) -> None:
         super().__init__(plant, **kwargs)
+        if not deadman:
+            self.deadman_s = math.inf
         self.handled: list[Any] = []
 
     def handle_command(self, command: Any) -> bool:

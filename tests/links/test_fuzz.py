@@ -53,7 +53,7 @@ class _Session:
 
     def __init__(self, kind: str) -> None:
         self.loop = asyncio.new_event_loop()
-        self.firmware = SpyFirmware(Plant(), deadman_s=1e9)  # no deadman: stays armed and applying
+        self.firmware = SpyFirmware(Plant(), deadman=False)  # no deadman: stays armed and applying
         self._cm = connected(kind, firmware=self.firmware)
         self.h: Harness = self.loop.run_until_complete(asyncio.wait_for(self._cm.__aenter__(), 5.0))
         self.loop.run_until_complete(asyncio.wait_for(self.h.link.arm(), 3.0))

@@ -97,7 +97,7 @@ def test_can_send_failure_is_a_link_error() -> None:
 
 def test_stale_can_commands_are_rejected() -> None:
     async def body() -> None:
-        firmware = SpyFirmware(Plant(), deadman_s=1e9)
+        firmware = SpyFirmware(Plant(), deadman=False)
         async with connected("can", firmware=firmware) as h:
             await h.link.arm(timeout=3.0)
             codec = h.link._endpoint.codec  # type: ignore[attr-defined]

@@ -84,7 +84,7 @@ def test_a_signing_bridge_rejects_an_unsigned_vehicle() -> None:
 
 def test_replayed_or_reordered_commands_are_stale() -> None:
     async def body() -> None:
-        firmware = SpyFirmware(Plant(), deadman_s=1e9)
+        firmware = SpyFirmware(Plant(), deadman=False)
         async with connected("mavlink", firmware=firmware) as h:
             await h.link.arm(timeout=3.0)
             mav = mavlink2.MAVLink(None, 200, 191)
