@@ -271,7 +271,8 @@ class EpisodeManager:
             await asyncio.wait_for(self.link.send_command(safe), _BOUNDED_S)
             self.result.safe_commanded = True
             self._event(t, "warning" if level == "error" else "info", "safe.commanded",
-                        "propeller off, rudder centred, elevator nose up", dataclasses.asdict(safe))
+                        f"propeller off, rudder centred, elevator {math.degrees(safe.elevator_rad):.0f} deg "
+                        "(nose up)", dataclasses.asdict(safe))
             if self.log is not None:
                 self.log.command_applied(t, safe)
             if hold and self._armed:

@@ -9,6 +9,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
+from firmware_iface.limits import MAX_FIN_ANGLE_RAD, MAX_PROPELLER_RPM
+
 SCHEMA_VERSION = 1
 
 
@@ -95,8 +97,22 @@ def _check(c: EnvelopeConfig) -> None:
         raise EnvelopeConfigError("max pitch must be under 90 deg and max roll under 180 deg")
     if not 0 <= c.recovery_rpm <= c.max_rpm:
         raise EnvelopeConfigError("recovery_rpm must be within 0..max_rpm")
+    # The clamps, and so the recovery's full nose-up elevator, must be commands the wire can carry,
+    # or the envelope flies and then cannot send its own safe state.
+    if c.max_rpm > MAX_PROPELLER_RPM:
+        raise EnvelopeConfigError(
+            f"max_rpm {c.max_rpm:g} exceeds the wire's {MAX_PROPELLER_RPM:g} rpm: the vehicle would refuse it")
+    if c.max_fin_rad > MAX_FIN_ANGLE_RAD + 1e-12:
+        raise EnvelopeConfigError(
+            f"max_fin_deg {math.degrees(c.max_fin_rad):g} exceeds the wire's {math.degrees(MAX_FIN_ANGLE_RAD):g} deg: "
+            "the safe and recovery commands could not be sent")
     if abs(c.safe_elevator_rad) > c.max_fin_rad:
         raise EnvelopeConfigError("the safe elevator angle exceeds the fin clamp")
+    if c.safe_elevator_rad >= 0:
+        # Negative elevator pitches the nose up; the positively buoyant hull then surfaces.
+        raise EnvelopeConfigError(
+            f"safe elevator_deg must be negative (nose up), got {math.degrees(c.safe_elevator_rad):g} "
+            "(positive pitches the nose down and dives)")
     if c.safe_hold_s < 0:
         raise EnvelopeConfigError("safe hold_s must be >= 0")
     poly = c.geofence_polygon_ne

@@ -32,6 +32,13 @@ def _default() -> str:
         (lambda t: t.replace("hold_s = 5.0", "hold_s = 5.0\nhold_min = 3"), "unknown keys"),
         (lambda t: t.replace("stale_after_s = 1.0", "stale_after_s = 0.0"), "positive"),
         (lambda t: t.replace("elevator_deg = -15.0", "elevator_deg = -40.0"), "fin clamp"),
+        # A clamp past the wire's 30 deg: the safe state (and recovery's full nose up) cannot be sent.
+        (lambda t: t.replace("max_fin_deg = 15.0", "max_fin_deg = 40.0").replace("elevator_deg = -15.0",
+                                                                              "elevator_deg = -40.0"), "wire"),
+        (lambda t: t.replace("max_fin_deg = 15.0", "max_fin_deg = 31.0"), "wire"),
+        (lambda t: t.replace("max_rpm = 3000.0", "max_rpm = 3500.0"), "wire"),
+        (lambda t: t.replace("elevator_deg = -15.0", "elevator_deg = 15.0"), "nose up"),
+        (lambda t: t.replace("elevator_deg = -15.0", "elevator_deg = 0.0"), "nose up"),
         (lambda t: t.replace("schema_version = 1", ""), "schema_version"),
         (lambda t: t + "\n[[[", "TOML"),
     ],
@@ -51,6 +58,27 @@ def test_dive_with_a_broken_envelope_is_refused_before_arming(tmp_path: Path) ->
     assert result.exit_code != 0
     assert "EnvelopeConfigError" in result.output and "soft" in result.output
     assert not (tmp_path / "logs").exists(), "no dive was started, so no log"
+
+
+@pytest.mark.parametrize(("fin", "elevator"), [("40.0", "-40.0"), ("15.0", "15.0")])
+def test_a_dive_whose_safe_state_is_impossible_or_nose_down_is_never_armed(tmp_path: Path, fin: str, elevator: str) -> None:
+    path = tmp_path / "env.toml"
+    path.write_text(_default().replace("max_fin_deg = 15.0", f"max_fin_deg = {fin}")
+                    .replace("elevator_deg = -15.0", f"elevator_deg = {elevator}"))
+    result = CliRunner().invoke(main, ["dive", "--controller", "constant", "--command", "1000,0,0", "--duration", "2",
+                                       "--envelope", str(path), "--log-dir", str(tmp_path / "logs")])
+    assert result.exit_code != 0
+    assert [line for line in result.output.splitlines() if line.startswith("Error:") and "EnvelopeConfigError" in line]
+    assert not (tmp_path / "logs").exists(), "no dive was started, so no log"
+
+
+def test_the_widest_envelope_the_wire_allows_still_ends_in_its_safe_state(tmp_path: Path) -> None:
+    from tests.episode.harness import dive
+
+    env = load_envelope().with_limits(max_fin_rad=math.radians(30), safe_elevator_rad=-math.radians(30),
+                                      safe_hold_s=0.5)
+    result = dive(tmp_path, env=env, duration_s=1.0).result
+    assert result.safe_commanded
 
 
 def test_polygon_geofence() -> None:
