@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import hashlib
+import hmac
 import logging
 import re
 from collections.abc import Callable
@@ -73,6 +74,40 @@ def signing_key(key: bytes | str) -> bytes:
     if len(key) != 32:
         raise LinkConfigError(f"a MAVLink signing key is 32 bytes, got {len(key)}")
     return bytes(key)
+
+
+class _VerifyingMAVLink(mavlink2.MAVLink):
+    """pymavlink's MAVLink 2 parser with the signature verified before the stream's timestamp moves.
+
+    pymavlink's own ``check_signature`` stores a packet's timestamp for its (link, system,
+    component) stream before it compares the signature, so one forged packet with a future
+    timestamp makes every later, correctly signed packet of that stream look like a replay.
+    Here a packet moves the stream's timestamp (and ours) only once its signature is good; the
+    replay rules are pymavlink's (newer than the stream's last; a new stream at most a minute old).
+    """
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        signing = self.signing
+        assert signing.secret_key is not None
+        digest = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()[:6]
+        if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
+            return False
+        tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+        timestamp = tlow + (thigh << 32)
+        stream = (msgbuf[-13], srcSystem, srcComponent)
+        last = signing.stream_timestamps.get(stream)
+        if last is not None and timestamp <= last:
+            return False  # a replay, or reordered
+        if last is None and timestamp + _NEW_STREAM_SLACK < signing.timestamp:
+            return False  # a new stream far in the past: a replay of an old session
+        signing.stream_timestamps[stream] = timestamp
+        signing.timestamp = max(signing.timestamp, timestamp)
+        return True
+
+
+_NEW_STREAM_SLACK = 6000 * 1000
+"""How far behind our own signing timestamp a new stream may start, 10 us units (one minute,
+pymavlink's rule)."""
 
 
 class MavEndpoint:
@@ -138,7 +173,7 @@ class MavEndpoint:
             raise LinkError(f"cannot open MAVLink connection {self.device!r}: {exc}") from exc
         # mavutil picks its dialect from the MAVLINK20 environment variable and may switch the
         # global dialect on the first v2 byte; we pin our own MAVLink 2 parser instead.
-        conn.mav = mavlink2.MAVLink(conn, srcSystem=self.source_system, srcComponent=self.source_component)
+        conn.mav = _VerifyingMAVLink(conn, srcSystem=self.source_system, srcComponent=self.source_component)
         conn.mav.robust_parsing = True
         conn.first_byte = False
         conn.WIRE_PROTOCOL_VERSION = "2.0"

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import hashlib
 import socket
+import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
@@ -98,5 +100,53 @@ def test_replayed_or_reordered_commands_are_stale() -> None:
             # The replay of `newer` carries the same stamp: not older, so applied again (idempotent).
             assert [c.propeller_rpm for c in firmware.handled] == [pytest.approx(1000.0)] * 2
             assert firmware.rejected_commands == 1
+
+    run(body())
+
+
+def _forged_heartbeat(system: int, component: int, link_id: int, ahead_s: float) -> bytes:
+    """A HEARTBEAT with someone's ids, signed with the wrong key and stamped ``ahead_s`` in the future."""
+    mav = mavlink2.MAVLink(None, system, component)
+    mav.signing.secret_key = hashlib.sha256(b"not the key").digest()
+    mav.signing.sign_outgoing = True
+    mav.signing.link_id = link_id
+    mav.signing.timestamp = int((time.time() - 1420070400 + ahead_s) * 1e5)  # 10 us since 2015
+    return mav.heartbeat_encode(mavlink2.MAV_TYPE_SUBMARINE, mavlink2.MAV_AUTOPILOT_GENERIC, 0, 0, 0).pack(mav)
+
+
+async def _until(predicate, timeout: float) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError("condition not met in time")
+        await asyncio.sleep(0.01)
+
+
+def test_one_forged_packet_with_a_future_timestamp_locks_nobody_out() -> None:
+    async def body() -> None:
+        firmware = SpyFirmware(Plant(), deadman=False)
+        async with connected("mavlink", firmware=firmware, vehicle_options={"signing_key": KEY},
+                             link_options={"signing_key": KEY}) as h:
+            link, vehicle = h.link, h.vehicle
+            assert vehicle is not None
+            await link.arm(timeout=3.0)
+            rejected = firmware.rejected_commands
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+                # To the vehicle as the bridge (its link id is 1), to the bridge as the vehicle (0).
+                sock.sendto(_forged_heartbeat(profile.BRIDGE_SYSTEM_ID, profile.BRIDGE_COMPONENT_ID, 1, 2.8 * 3600),
+                            ("127.0.0.1", vehicle.local_port))  # type: ignore[attr-defined]
+                sock.sendto(_forged_heartbeat(profile.VEHICLE_SYSTEM_ID, profile.VEHICLE_COMPONENT_ID, 0, 2.8 * 3600),
+                            ("127.0.0.1", link.local_port))  # type: ignore[attr-defined]
+            await _until(lambda: firmware.rejected_commands > rejected and link.health().dropped > 0, 2.0)
+            # The operator's signed traffic still gets through, both ways, after the forgery.
+            await link.send_command(ActuatorCommand(1200.0, 0.0, 0.0))
+            await _until(lambda: [c.propeller_rpm for c in firmware.handled] == [pytest.approx(1200.0)], 2.0)
+            beats: list[float] = []
+            deliver = link._deliver_heartbeat
+            link._deliver_heartbeat = lambda: (beats.append(time.monotonic()), deliver())[1]  # type: ignore[method-assign]
+            await link.disarm(timeout=3.0)
+            await link.arm(timeout=3.0)
+            await _until(lambda: len(beats) >= 2, 4.0)  # the vehicle's signed heartbeats still count
+            assert firmware.armed and link.health().connected
 
     run(body())
