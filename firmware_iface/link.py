@@ -115,7 +115,8 @@ class Link(abc.ABC):
             await asyncio.wait_for(self._connect(), timeout)
         except TimeoutError as exc:
             await self.close()
-            raise LinkTimeout(f"{self.url}: no heartbeat from the vehicle within {timeout:g} s") from exc
+            raise LinkTimeout(f"{self.url}: no heartbeat from the vehicle within {timeout:g} s"
+                              f"{self._timeout_hint()}") from exc
         except BaseException:
             await self.close()
             raise
@@ -318,7 +319,7 @@ class Link(abc.ABC):
         if ended in done:
             self._check_usable()
             raise LinkLost(f"{self.url}: link ended during {what}")
-        raise LinkTimeout(f"{self.url}: no answer to {what} within {timeout:g} s")
+        raise LinkTimeout(f"{self.url}: no answer to {what} within {timeout:g} s{self._timeout_hint()}")
 
     @staticmethod
     async def _cancel_background(task: asyncio.Task[None] | None, pending: Iterable[asyncio.Future[Any]]) -> None:
@@ -330,6 +331,10 @@ class Link(abc.ABC):
             fut.cancel()
 
     # ----- transport hooks -------------------------------------------------------------------
+    def _timeout_hint(self) -> str:
+        """Text appended to a timeout's message: the transport's guess at why the vehicle is silent."""
+        return ""
+
     @abc.abstractmethod
     async def _connect(self) -> None:
         """Open the transport and return once the vehicle's first heartbeat arrived."""

@@ -1,7 +1,8 @@
 """``mavlink:`` link: the bridge side of the MULLAYA MAVLink profile over pymavlink.
 
-URL: ``mavlink:<pymavlink connection string>``, e.g. ``mavlink:udpout:127.0.0.1:14550`` (send
-first, to a vehicle that listens with ``udpin``) or ``mavlink:udpin:0.0.0.0:14550``.
+URL: ``mavlink:<pymavlink connection string>[?signing_key_file=PATH]``, e.g.
+``mavlink:udpout:127.0.0.1:14550`` (send first, to a vehicle that listens with ``udpin``) or
+``mavlink:udpin:0.0.0.0:14550``. The signing key's sources are in :mod:`.mavlink_keys`.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
+from urllib.parse import parse_qs
 
 from firmware_iface.clock import Clock
 from firmware_iface.errors import CommandRefused, LinkConfigError, LinkError
@@ -16,7 +18,8 @@ from firmware_iface.link import Link
 from firmware_iface.messages import ActuatorCommand
 from firmware_iface.registry import split_url
 from firmware_iface.transports import mavlink_profile as profile
-from firmware_iface.transports.mavlink_io import MavEndpoint, Message, check_device, mavlink2, signing_key
+from firmware_iface.transports.mavlink_io import MavEndpoint, Message, check_device, mavlink2
+from firmware_iface.transports.mavlink_keys import ENV_KEY, ENV_KEY_FILE, URL_OPTION, resolve_key
 
 log = logging.getLogger(__name__)
 
@@ -33,7 +36,9 @@ class MavlinkLink(Link):
         url: ``mavlink:<connection string>``.
         clock: time source (wall clock by default).
         signing_key: 32-byte secret or passphrase; when given, everything we send is signed and
-            unsigned or wrongly signed vehicle messages are dropped and counted.
+            unsigned or wrongly signed vehicle messages are dropped and counted. Without it the
+            key comes from the URL's ``signing_key_file`` option or the environment
+            (:mod:`.mavlink_keys`); with none of them we neither sign nor enforce.
         source_system: our system id (200 by default; never 255, the ground stations' id).
         target_system: the vehicle's system id.
 
@@ -50,10 +55,14 @@ class MavlinkLink(Link):
             raise LinkConfigError(f"{url!r} is not a mavlink: URL (e.g. mavlink:udpout:127.0.0.1:14550)")
         if source_system == 255:
             raise LinkConfigError("system id 255 belongs to ground stations; the bridge needs its own")
+        device, _, query = device.partition("?")
+        options = _url_options(query)
         self.device = check_device(device)
         self.source_system = source_system
         self.target_system = target_system
-        self._key = None if signing_key is None else _key(signing_key)
+        self._key = _key(signing_key, options.get(URL_OPTION))
+        self._vehicle_signs = False
+        self._bad_signatures = 0
         self._endpoint: MavEndpoint | None = None
         self._first_heartbeat = asyncio.Event()
         self._telemetry = profile.TelemetryAssembler()
@@ -72,7 +81,7 @@ class MavlinkLink(Link):
     async def _connect(self) -> None:
         self._endpoint = MavEndpoint(
             self.device, source_system=self.source_system, source_component=profile.BRIDGE_COMPONENT_ID,
-            on_message=self._on_message, on_bad=self._count_dropped, key=self._key, link_id=1,
+            on_message=self._on_message, on_bad=self._on_bad, key=self._key, link_id=1,
         )
         await self._endpoint.open()
         self._beat_task = asyncio.create_task(self._beat(), name=f"mavlink-heartbeat {self.device}")
@@ -119,10 +128,29 @@ class MavlinkLink(Link):
             self._send(mavlink2.MAVLink_timesync_message(0, time.monotonic_ns()))
             await asyncio.sleep(HEARTBEAT_PERIOD_S)
 
+    def _timeout_hint(self) -> str:
+        """Why a vehicle may not answer: signing (dropped packets say nothing on the wire)."""
+        fix = f"give the key: URL option ?{URL_OPTION}=PATH, or {ENV_KEY_FILE} / {ENV_KEY}"
+        if self._key is None and self._vehicle_signs:
+            return ("; the vehicle signs its messages (MAVLink 2 signing) and we send unsigned ones, "
+                    f"which a vehicle that enforces signing drops: {fix}")
+        if self._bad_signatures:
+            return (f"; {self._bad_signatures} message(s) to us failed MAVLink 2 signing (unsigned, or "
+                    "signed with another key): the vehicle's key and ours likely differ"
+                    + ("" if self._key is not None else f": {fix}"))
+        return ""
+
     # ----- receive path (loop thread, called by MavEndpoint) ------------------------------------
+    def _on_bad(self, reason: str) -> None:
+        if "signature" in reason:
+            self._bad_signatures += 1
+        self._count_dropped(reason)
+
     def _on_message(self, msg: Message) -> None:
         if msg.get_srcSystem() != self.target_system:
             return  # another system on a shared link (a GCS, a camera): not ours to judge
+        if msg._header.incompat_flags & mavlink2.MAVLINK_IFLAG_SIGNED:
+            self._vehicle_signs = True
         kind = msg.get_type()
         if kind == "HEARTBEAT":
             if msg.type != mavlink2.MAV_TYPE_SUBMARINE:
@@ -151,9 +179,24 @@ class MavlinkLink(Link):
             self._deliver_telemetry(tel)
 
 
-def _key(key: bytes | str) -> bytes:
+def _url_options(query: str) -> dict[str, str]:
+    if not query:
+        return {}
     try:
-        return signing_key(key)
+        parsed = parse_qs(query, keep_blank_values=True, strict_parsing=True)
+    except ValueError as exc:
+        raise LinkConfigError(f"bad mavlink: URL options {query!r}: {exc}") from exc
+    unknown = set(parsed) - {URL_OPTION}
+    if unknown:
+        raise LinkConfigError(f"unknown mavlink: URL option(s) {sorted(unknown)}; known: {URL_OPTION}")
+    if any(len(values) != 1 or not values[0] for values in parsed.values()):
+        raise LinkConfigError(f"mavlink: URL option {URL_OPTION} needs exactly one value (a path)")
+    return {name: values[0] for name, values in parsed.items()}
+
+
+def _key(given: bytes | str | None, url_file: str | None) -> bytes | None:
+    try:
+        return resolve_key(given, url_file)
     except LinkConfigError:
         raise
     except (TypeError, ValueError) as exc:

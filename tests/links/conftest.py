@@ -37,6 +37,13 @@ def run(coro: Coroutine[Any, Any, Any], timeout: float = 20.0) -> Any:
     return asyncio.run(bounded())
 
 
+@pytest.fixture(autouse=True)
+def _no_signing_key_in_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A key in the developer's environment would make every MAVLink link of the tests sign."""
+    monkeypatch.delenv("MULLAYA_SIGNING_KEY", raising=False)
+    monkeypatch.delenv("MULLAYA_SIGNING_KEY_FILE", raising=False)
+
+
 class SpyFirmware(Firmware):
     """A Firmware that records every command it was asked to apply.
 
