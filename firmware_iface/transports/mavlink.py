@@ -62,6 +62,7 @@ class MavlinkLink(Link):
         self.target_system = target_system
         self._key = _key(signing_key, options.get(URL_OPTION))
         self._vehicle_signs = False
+        self._heard_vehicle = False
         self._bad_signatures = 0
         self._endpoint: MavEndpoint | None = None
         self._first_heartbeat = asyncio.Event()
@@ -138,6 +139,14 @@ class MavlinkLink(Link):
             return (f"; {self._bad_signatures} message(s) to us failed MAVLink 2 signing (unsigned, or "
                     "signed with another key): the vehicle's key and ours likely differ"
                     + ("" if self._key is not None else f": {fix}"))
+        if not self._heard_vehicle:
+            # A vehicle that enforces signing answers only packets signed with its key
+            # (sim.vehicle_mavlink does): silence is all a bridge without that key gets.
+            if self._key is None:
+                return ("; we send unsigned, and a vehicle that enforces MAVLink 2 signing answers only signed "
+                        f"packets: if it does, {fix}")
+            return ("; we sign (MAVLink 2 signing), and a vehicle that enforces signing with another key "
+                    "answers nothing: check that its key and ours match")
         return ""
 
     # ----- receive path (loop thread, called by MavEndpoint) ------------------------------------
@@ -149,6 +158,7 @@ class MavlinkLink(Link):
     def _on_message(self, msg: Message) -> None:
         if msg.get_srcSystem() != self.target_system:
             return  # another system on a shared link (a GCS, a camera): not ours to judge
+        self._heard_vehicle = True
         if msg._header.incompat_flags & mavlink2.MAVLINK_IFLAG_SIGNED:
             self._vehicle_signs = True
         kind = msg.get_type()

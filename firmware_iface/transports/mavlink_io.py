@@ -10,6 +10,7 @@ Both the bridge link and the vehicle server use this class.
 from __future__ import annotations
 
 import asyncio
+import errno
 import hashlib
 import hmac
 import logging
@@ -21,6 +22,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
 from firmware_iface.errors import LinkConfigError, LinkError
+from firmware_iface.transports.mavlink_peers import Address, PeerTable
 
 log = logging.getLogger(__name__)
 
@@ -144,6 +146,8 @@ class MavEndpoint:
         self.send_dropped = 0
         self.error: BaseException | None = None
         self._datagrams = False
+        self.peers: PeerTable | None = None
+        """For a listening UDP connection (``udpin``, ``udp``), the addresses we answer; else None."""
 
     @property
     def local_port(self) -> int | None:
@@ -182,6 +186,9 @@ class MavEndpoint:
         self._conn = conn
         self._fd = conn.fd if isinstance(conn.fd, int) else conn.port.fileno()
         self._datagrams = isinstance(conn, (mavutil.mavudp, mavutil.mavmcast))
+        if isinstance(conn, mavutil.mavudp) and conn.udp_server:
+            # We do the listening socket's sendto/recvfrom ourselves: see mavlink_peers.
+            self.peers = PeerTable()
         loop.add_reader(self._fd, self._on_readable)
         self._writer = asyncio.create_task(self._write_loop(), name=f"mavlink-writer {self.device}")
 
@@ -224,7 +231,10 @@ class MavEndpoint:
                 # One write per batch: a telemetry burst is one datagram, not six sendto() calls
                 # (each of which costs a trip through the kernel's loopback path).
                 for chunk in _pack(conn.mav, batch):
-                    conn.write(chunk)
+                    if self.peers is None:
+                        conn.write(chunk)
+                    else:
+                        self._send_to_peers(conn.port, chunk)
                 self.sent += len(batch)
             except OSError as exc:
                 # UDP send errors are swallowed inside pymavlink; this is TCP or serial failing.
@@ -234,13 +244,32 @@ class MavEndpoint:
                 for _ in batch:
                     self._queue.task_done()
 
+    def _send_to_peers(self, sock: Any, chunk: bytes) -> None:
+        assert self.peers is not None
+        for address in self.peers.live():
+            try:
+                sock.sendto(chunk, address)
+            except OSError:
+                pass  # as pymavlink's own UDP write: a peer gone away must not stop the others
+
+    def _receive(self, conn: Any) -> tuple[bytes, Address | None]:
+        if self.peers is None:
+            return conn.recv(_RECV_BYTES), None
+        try:
+            data, address = conn.port.recvfrom(_RECV_BYTES)
+        except OSError as exc:
+            if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                return b"", None
+            raise
+        return data, address
+
     def _on_readable(self) -> None:
         conn = self._conn
         if conn is None:
             return
         for _ in range(_MAX_DATAGRAMS_PER_WAKE):
             try:
-                data = conn.recv(_RECV_BYTES)
+                data, address = self._receive(conn)
             except OSError as exc:
                 self.error = exc
                 self._on_bad(f"receive failed: {exc}")
@@ -262,6 +291,10 @@ class MavEndpoint:
                 if msg.get_type() in ("BAD_DATA", "UNKNOWN"):
                     self._on_bad(f"{msg.get_type()}: {getattr(msg, 'reason', 'unknown message id')}")
                     continue
+                if address is not None:
+                    # A message that passed the parser (with signing on: correctly signed) makes
+                    # its sender a peer; before that it gets nothing back.
+                    self.peers.heard(address)  # type: ignore[union-attr]
                 try:
                     self._on_message(msg)
                 except Exception as exc:

@@ -136,4 +136,4 @@ def dive_command(
             click.echo(f"  {key}: {value}")
     click.echo(f"log: {log_path}")
     if result.outcome is Outcome.PREFLIGHT_FAILED:
-        raise click.ClickException("preflight failed; the vehicle was not armed")
+        raise click.ClickException(f"preflight failed ({result.reason}); the vehicle was not armed")

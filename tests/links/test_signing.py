@@ -60,17 +60,17 @@ def test_wrong_key_is_rejected_at_both_ends() -> None:
     run(body())
 
 
-def test_no_key_cannot_arm_or_command_a_signing_vehicle() -> None:
+def test_no_key_cannot_connect_to_arm_or_command_a_signing_vehicle() -> None:
     async def body() -> None:
-        async with connected("mavlink", vehicle_options={"signing_key": KEY}) as h:
-            # Without a key the bridge does not enforce, so it hears the vehicle; the vehicle does
-            # enforce, so nothing the bridge sends is accepted.
-            with pytest.raises(LinkTimeout):
-                await h.link.arm(timeout=1.0)
-            await h.link.send_command(ActuatorCommand(2000.0, 0.0, 0.0))
-            await asyncio.sleep(0.2)
-            assert not h.firmware.armed and h.firmware.handled == []
-            assert h.firmware.rejected_commands >= 3  # heartbeat, COMMAND_LONG retries, the command
+        firmware = SpyFirmware(Plant())
+        # The vehicle enforces signing: it drops the bridge's unsigned packets and, since the
+        # bridge never proved itself with a signed one, never answers it.
+        with pytest.raises(LinkTimeout, match="signing"):
+            async with connected("mavlink", firmware=firmware, vehicle_options={"signing_key": KEY},
+                                 connect_timeout=1.0):
+                pass  # pragma: no cover
+        assert not firmware.armed and firmware.handled == []
+        assert firmware.rejected_commands >= 1  # the bridge's heartbeats
 
     run(body())
 

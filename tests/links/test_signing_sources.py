@@ -3,6 +3,7 @@ and a timeout against a vehicle that enforces signing says that signing is the l
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from firmware_iface import ActuatorCommand, LinkConfigError, LinkTimeout, open_l
 from firmware_iface.transports.mavlink_keys import ENV_KEY, ENV_KEY_FILE
 from hil.cli import main
 from sim.plant import Plant
+from sim.vehicle_mavlink import MavlinkVehicle
 from tests.links.conftest import SpyFirmware, connected, run
 from tests.links.test_sil_cli import _start_sil, _stop
 
@@ -38,8 +40,8 @@ def test_the_key_from_a_url_key_file_arms_a_signing_vehicle(tmp_path: Path) -> N
 
     async def body() -> None:
         firmware = SpyFirmware(Plant())
-        async with connected("mavlink", firmware=firmware, vehicle_options={"signing_key": KEY}) as h:
-            url = f"{h.link.url}?signing_key_file={path}"
+        async with MavlinkVehicle(firmware, "udpin:127.0.0.1:0", signing_key=KEY) as vehicle:
+            url = f"mavlink:udpout:127.0.0.1:{vehicle.local_port}?signing_key_file={path}"
             async with open_link(url) as link:
                 await link.arm(timeout=3.0)
                 assert firmware.armed and link.health().dropped == 0
@@ -80,18 +82,41 @@ def test_bad_key_sources_are_config_errors(tmp_path: Path, monkeypatch: pytest.M
         open_link(url)
 
 
-def test_an_unsigned_bridge_is_told_that_the_vehicle_enforces_signing() -> None:
+def test_an_unsigned_bridge_that_hears_signed_heartbeats_is_told_the_vehicle_signs() -> None:
     async def body() -> None:
-        async with connected("mavlink", vehicle_options={"signing_key": KEY}) as h:
-            with pytest.raises(LinkTimeout, match="no answer to arm.*signing"):
-                await h.link.arm(timeout=1.0)
+        firmware = SpyFirmware(Plant())
+        # The bridge listens and the vehicle sends first, so the bridge hears its signed messages.
+        link = open_link("mavlink:udpin:127.0.0.1:0")
+        connecting = asyncio.ensure_future(link.connect(5.0))
+        try:
+            while link.local_port is None:  # type: ignore[attr-defined]
+                await asyncio.sleep(0.01)
+            vehicle = MavlinkVehicle(firmware, f"udpout:127.0.0.1:{link.local_port}",  # type: ignore[attr-defined]
+                                     signing_key=KEY)
+            async with vehicle:
+                await connecting
+                with pytest.raises(LinkTimeout, match="no answer to arm.*vehicle signs its messages"):
+                    await link.arm(timeout=1.0)
+                assert not firmware.armed
+        finally:
+            connecting.cancel()
+            await link.close()
+
+    run(body())
+
+
+def test_an_unsigned_bridge_that_hears_nothing_is_told_about_signing() -> None:
+    async def body() -> None:
+        with pytest.raises(LinkTimeout, match="no heartbeat.*enforces MAVLink 2 signing"):
+            async with connected("mavlink", vehicle_options={"signing_key": KEY}, connect_timeout=1.0):
+                pass  # pragma: no cover
 
     run(body())
 
 
 def test_a_bridge_with_another_key_is_told_that_the_keys_differ() -> None:
     async def body() -> None:
-        with pytest.raises(LinkTimeout, match="no heartbeat.*signing.*keys? .*differ"):
+        with pytest.raises(LinkTimeout, match="no heartbeat.*signing.*key.*(differ|match)"):
             async with connected("mavlink", vehicle_options={"signing_key": KEY},
                                  link_options={"signing_key": "another key"}, connect_timeout=1.0):
                 pass  # pragma: no cover
@@ -125,7 +150,7 @@ def test_hil_dive_signs_with_the_environment_key_and_names_signing_without_it(
         unsigned = CliRunner().invoke(main, args)
         assert unsigned.exit_code != 0
         errors = [line for line in unsigned.output.splitlines() if line.startswith("Error:")]
-        assert len(errors) == 1 and "signing" in errors[0] and "arm" in errors[0], unsigned.output
+        assert len(errors) == 1 and "signing" in errors[0] and "not armed" in errors[0], unsigned.output
         monkeypatch.setenv(ENV_KEY_FILE, str(_key_file(tmp_path, KEY)))
         signed = CliRunner().invoke(main, args)
         assert signed.exit_code == 0, signed.output
