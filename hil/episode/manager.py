@@ -229,6 +229,13 @@ class EpisodeManager:
         if status is not None and self._armed and not status.armed:
             return self._aborting(Intervention(t, ABORT, "vehicle.disarmed", "the vehicle disarmed itself", {}))
         nav = self.navigator.update(t, telemetry if fresh else None)
+        for rejected in self.navigator.take_rejections():
+            self._event(t, "warning", "navigation.rejected",
+                        f"{rejected.group} reading refused by the innovation gate", dataclasses.asdict(rejected))
+        unhealthy = self.navigator.unhealthy_reason
+        if unhealthy is not None:
+            return self._aborting(Intervention(t, ABORT, "navigation.unhealthy", unhealthy,
+                                               {"rejections": dict(getattr(self.navigator, "rejections", {}))}))
         for event in envelope.check_state(t, nav, telemetry if fresh else None):
             self._log_intervention(event)
             if event.action == ABORT:

@@ -14,6 +14,14 @@ Noise models (documented; set them from the sensor datasheet or the scenario):
 * Measurement: each sensor a direct, white, unbiased reading of its states with the variance in
   :class:`NavNoise` (the paper's runs: 0.005 or 0.001 on everything). A sensor that produced no
   reading (``None``) is simply not fused that tick.
+* Gate: every sensor group's reading is tested on its innovation against the prediction before
+  it is fused: the normalised squared innovation ``y^T S^-1 y`` (``S = H P H^T + R``) is
+  chi-square with as many degrees of freedom as the group has readings, and a reading beyond
+  the ``1 - GATE_FALSE_ALARM`` quantile is refused and counted (:meth:`take_rejections`). One
+  outlier (a position fix kilometres off) then moves nothing; a sensor whose readings keep
+  failing (``UNHEALTHY_AFTER`` in a row) makes the filter unhealthy (:attr:`unhealthy_reason`),
+  which the episode manager turns into an abort on that cause. A group is gated only after its
+  first reading was fused, so a first fix far from the start guess is taken.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
+from scipy.stats import chi2
 
 from firmware_iface.messages import Telemetry
 from hil.navstate import NavState
@@ -35,6 +44,31 @@ _GROUPS: dict[str, tuple[tuple[str, ...], tuple[int, ...]]] = {
     "position": (("north_m", "east_m"), (0, 1)),
 }
 _ANGLES = (3, 5)  # roll and yaw wrap; pitch stays within +/-90 deg
+
+GATE_FALSE_ALARM = 1e-4
+"""Probability that a consistent reading fails the innovation gate (per group and snapshot)."""
+UNHEALTHY_AFTER = 5
+"""Readings of one sensor group refused in a row before the filter calls itself unhealthy."""
+_GATE = {n: float(chi2.ppf(1.0 - GATE_FALSE_ALARM, n)) for n in (1, 2, 3)}
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """A reading the innovation gate refused.
+
+    Attributes:
+        t_s: filter time, s.
+        group: sensor group (``depth``, ``attitude``, ``rates``, ``dvl``, ``position``).
+        distance2: its normalised squared innovation.
+        threshold: the gate it exceeded.
+        in_a_row: readings of this group refused in a row, this one included.
+    """
+
+    t_s: float
+    group: str
+    distance2: float
+    threshold: float
+    in_a_row: int
 
 
 class NavigationError(ValueError):
@@ -108,6 +142,11 @@ class NavigationFilter:
         self.noise = noise or NavNoise()
         self._ekf = _Ekf(dim_x=12, dim_z=1)
         self._t: float | None = None
+        self._fused: set[str] = set()
+        self._in_a_row: dict[str, int] = {group: 0 for group in _GROUPS}
+        self._pending: list[Rejection] = []
+        self.rejections: dict[str, int] = {group: 0 for group in _GROUPS}
+        """Readings refused by the innovation gate, per sensor group, since initialisation."""
 
     @property
     def initialised(self) -> bool:
@@ -118,6 +157,20 @@ class NavigationFilter:
     def covariance_diag(self) -> np.ndarray:
         """Diagonal of the state covariance (units of the state squared)."""
         return np.diag(self._ekf.P).copy()
+
+    @property
+    def unhealthy_reason(self) -> str | None:
+        """Why the estimate cannot be trusted (a sensor group failing the gate persistently), or None."""
+        failing = [g for g, n in self._in_a_row.items() if n >= UNHEALTHY_AFTER]
+        if not failing:
+            return None
+        return (f"navigation unhealthy: {', '.join(failing)} readings failed the innovation gate "
+                f"{max(self._in_a_row[g] for g in failing)} times in a row")
+
+    def take_rejections(self) -> list[Rejection]:
+        """The readings refused since the last call (for the log)."""
+        pending, self._pending = self._pending, []
+        return pending
 
     @property
     def state(self) -> NavState:
@@ -143,11 +196,16 @@ class NavigationFilter:
         P = np.zeros(12)
         x[0:2] = position_guess
         P[:] = [self.noise.initial_position_var] * 2 + [25.0] + [0.1] * 3 + [1.0] * 3 + [0.1] * 3
+        self._fused = set()
+        self._in_a_row = {group: 0 for group in _GROUPS}
+        self._pending = []
+        self.rejections = {group: 0 for group in _GROUPS}
         for group, (names, idx) in _GROUPS.items():
             values = [getattr(telemetry, n) for n in names]
             if all(v is not None for v in values):
                 x[list(idx)] = values
                 P[list(idx)] = self.noise.variance(group)
+                self._fused.add(group)
         self._ekf.x = x.reshape(-1, 1)
         self._ekf.P = np.diag(P)
         self._t = t_s
@@ -190,6 +248,26 @@ class NavigationFilter:
         ekf.F, ekf.Q, ekf.dt = F, np.diag(q), dt
         ekf.predict()
 
+    def _passes_gate(self, group: str, idx: tuple[int, ...], readings: list[float], variance: float) -> bool:
+        """Test one group's reading on its innovation against the prediction; count a refusal."""
+        ekf = self._ekf
+        rows = list(idx)
+        y = np.asarray(readings, dtype=float) - ekf.x[rows, 0]
+        wrap = [k for k, i in enumerate(rows) if i in _ANGLES]
+        if wrap:
+            y[wrap] = _wrap(y[wrap])
+        S = ekf.P[np.ix_(rows, rows)] + variance * np.eye(len(rows))
+        distance2 = float(y @ np.linalg.solve(S, y))
+        threshold = _GATE[len(rows)]
+        if group not in self._fused or distance2 <= threshold:
+            self._fused.add(group)
+            self._in_a_row[group] = 0
+            return True
+        self._in_a_row[group] += 1
+        self.rejections[group] += 1
+        self._pending.append(Rejection(self._t or 0.0, group, distance2, threshold, self._in_a_row[group]))
+        return False
+
     def _fuse(self, telemetry: Telemetry) -> None:
         rows: list[int] = []
         values: list[float] = []
@@ -197,6 +275,9 @@ class NavigationFilter:
         for group, (names, idx) in _GROUPS.items():
             readings = [getattr(telemetry, n) for n in names]
             if any(v is None for v in readings):
+                continue
+            # Every group is gated against the same prediction, before any of them is fused.
+            if not self._passes_gate(group, idx, readings, self.noise.variance(group)):  # type: ignore[arg-type]
                 continue
             rows.extend(idx)
             values.extend(readings)  # type: ignore[arg-type]

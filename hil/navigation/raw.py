@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from firmware_iface.messages import Telemetry
-from hil.navigation.ekf import _GROUPS, NavigationError
+from hil.navigation.ekf import _GROUPS, NavigationError, Rejection
 from hil.navstate import NavState
 
 
@@ -28,6 +28,13 @@ class RawNavigator:
     def covariance_diag(self) -> np.ndarray:
         """Unknown: NaN (no observer, no covariance)."""
         return np.full(12, np.nan)
+
+    unhealthy_reason: str | None = None
+    """Raw readings are never judged against a prediction: nothing to be unhealthy about."""
+
+    def take_rejections(self) -> list[Rejection]:
+        """No gate, so no refused readings."""
+        return []
 
     @property
     def state(self) -> NavState:
