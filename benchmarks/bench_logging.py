@@ -28,6 +28,7 @@ import numpy as np
 from firmware_iface.link import LinkHealth
 from firmware_iface.messages import ActuatorCommand, ArmState, Telemetry, VehicleStatus
 from hil.logs import EpisodeLogWriter, read_episode, recover
+from hil.logs.writer import DEFAULT_MAX_CHUNK_SPAN_S
 
 STATE = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
 
@@ -61,13 +62,19 @@ def make_inputs(n: int, dt: float, seed: int = 0) -> list[tuple]:
     return out
 
 
-def run(path: pathlib.Path, inputs: list[tuple], *, full: bool, flush_every: int | None) -> dict[str, float]:
-    """Write one episode; returns CPU time per tick and wall-time percentiles (µs)."""
+def run(path: pathlib.Path, inputs: list[tuple], *, full: bool, flush_every: int | None,
+        span_s: float | None = None) -> dict[str, float]:
+    """Write one episode; returns CPU time per tick and wall-time percentiles (µs).
+
+    ``span_s`` replaces the writer's chunk span (None: its default, the shipped setting).
+    """
     health = LinkHealth(True, 0.05, {"telemetry": 10.0, "status": 1.0}, rx_count=100, tx_count=100)
     status = VehicleStatus(0.0, ArmState.ARMED)
     per_tick, per_tick_cpu = [], []
     cpu0 = time.process_time()
-    with EpisodeLogWriter(path, {"scenario": "bench", "seed": 0, "controller": {"name": "pid", "hash": "x"}}) as log:
+    kwargs = {} if span_s is None else {"max_chunk_span_s": span_s}
+    with EpisodeLogWriter(path, {"scenario": "bench", "seed": 0, "controller": {"name": "pid", "hash": "x"}},
+                          **kwargs) as log:
         for i, (t, tel, state, req, app, internals, pose) in enumerate(inputs):
             w0, c0 = time.perf_counter_ns(), time.thread_time_ns()
             log.telemetry_raw(t, tel)
@@ -107,19 +114,21 @@ def main() -> None:
           f"period {dt * 1e3:.0f} ms")
     print("CPU/tick: process CPU time over the dive (close() included) / ticks; p50/p99/max: CPU time of one")
     print("tick (thread time); wall p99/max: the same ticks on the wall clock (includes being descheduled).")
-    print(f"{'variant':<38}{'CPU/tick':>10}{'% period':>9}{'p50':>9}{'p99':>9}{'max':>9}"
+    print(f"chunks close at {DEFAULT_MAX_CHUNK_SPAN_S:g} s of episode time (the kill-loss bound) unless a row says otherwise")
+    print(f"{'variant':<44}{'CPU/tick':>10}{'% period':>9}{'p50':>9}{'p99':>9}{'max':>9}"
           f"{'wall p99':>10}{'wall max':>10}{'MB/min':>8}{'msgs':>7}")
     with tempfile.TemporaryDirectory() as tmp:
-        for label, full, flush_every in (
-            ("basic tick (6 messages)", False, None),
-            ("full tick (+timing, health, events)", True, None),
-            ("full tick + flush() every 1 s", True, int(args.rate_hz)),
+        for label, full, flush_every, span_s in (
+            ("basic tick (6 messages)", False, None, None),
+            ("full tick (+timing, health, events)", True, None, None),
+            ("full tick + flush() every 1 s", True, int(args.rate_hz), None),
+            ("full tick, 10 s chunk span (the old default)", True, None, 10.0),
         ):
-            path = pathlib.Path(tmp) / f"{label[:4]}.mcap"
-            r = run(path, inputs, full=full, flush_every=flush_every)
+            path = pathlib.Path(tmp) / (f"{label[:4]}.mcap" if span_s is None else f"span{span_s:g}.mcap")
+            r = run(path, inputs, full=full, flush_every=flush_every, span_s=span_s)
             size_mb_min = path.stat().st_size / 1e6 / args.minutes
             msgs = sum(read_episode(path).message_counts.values())
-            print(f"{label:<38}{r['cpu_us']:>7.0f} µs{r['cpu_us'] / (dt * 1e6) * 100:>8.2f}%"
+            print(f"{label:<44}{r['cpu_us']:>7.0f} µs{r['cpu_us'] / (dt * 1e6) * 100:>8.2f}%"
                   f"{r['p50_us']:>6.0f} µs{r['p99_us']:>6.0f} µs{r['max_us']:>6.0f} µs"
                   f"{r['wall_p99_us']:>7.0f} µs{r['wall_max_us']:>7.0f} µs{size_mb_min:>8.3f}{msgs:>7}")
         path = pathlib.Path(tmp) / "full.mcap"

@@ -1,10 +1,13 @@
 """The episode log writer: one MCAP file per episode, JSON messages, small zstd chunks.
 
 Crash safety: the MCAP writer writes a chunk only when it is full (64 KiB uncompressed by
-default), when ``flush()`` is called, or when the open chunk spans more than
+default), when ``flush()`` is called, or when the open chunk would span more than
 ``max_chunk_span_s`` of episode time. The file is written through an unbuffered handle, so every
 finished chunk is in the kernel as soon as it is written: a process killed with SIGKILL loses the
-open chunk only, and :func:`hil.logs.recover` turns the rest into an indexed file.
+open chunk only, and :func:`hil.logs.recover` turns the rest into an indexed file. With the
+default span that is at most the last half second of logged episode time, wherever the dive is
+(the first chunk included), which bounds the loss at a kill to 1 s at control rates of 4 Hz and
+up (the span, plus up to a period on either side of it).
 """
 
 from __future__ import annotations
@@ -44,10 +47,12 @@ from hil.logs.schemas import (
 )
 
 DEFAULT_CHUNK_SIZE = 64 * 1024
-"""Uncompressed chunk size, bytes: the most a kill can lose (about 3 s of a 10 Hz dive)."""
+"""Uncompressed chunk size, bytes: a bound on a chunk of a busy log (a 10 Hz dive's chunks end on
+their time span long before)."""
 
-DEFAULT_MAX_CHUNK_SPAN_S = 10.0
-"""A chunk is closed once it spans this much episode time, s, so a slow log loses little too."""
+DEFAULT_MAX_CHUNK_SPAN_S = 0.5
+"""A chunk holds at most this much episode time, s: what a SIGKILL can lose of a dive's log.
+Its CPU and file-size cost is measured by ``benchmarks/bench_logging.py`` (docs/safety.md)."""
 
 _MESSAGE_OVERHEAD = 31
 """Bytes of a Message record besides its data (opcode, length, channel, sequence, two times)."""
@@ -136,7 +141,8 @@ class EpisodeLogWriter:
         except OSError as exc:
             raise LogError(f"{self.path}: cannot create the log: {exc.strerror or exc}") from exc
         self._chunk_size = int(chunk_size)
-        self._chunk_start_ns: int | None = None
+        self._chunk_first_ns: int | None = None  # earliest and latest stamp in the open chunk
+        self._chunk_last_ns: int | None = None
         self._chunk_bytes = 0
         self._channels: dict[str, int] = {}
         self._results: dict[str, Any] = {}
@@ -317,14 +323,19 @@ class EpisodeLogWriter:
     def _add(self, topic: Topic, ns: int, payload: Mapping[str, Any]) -> None:
         self._check_open()
         data = _codec.dumps(payload)
+        first, last = self._chunk_first_ns, self._chunk_last_ns
+        if first is not None and last is not None and self._max_span_ns is not None and (
+                max(last, ns) - min(first, ns) > self._max_span_ns):
+            # This message would stretch the open chunk past its span: write the chunk first, so
+            # the open chunk (all a kill can take) never holds more than the span.
+            self._end_chunk()
+            first = last = None
         self._writer.add_message(self._channels[topic.name], ns, data, ns, self.message_count)
         self.message_count += 1
         self._chunk_bytes += len(data) + _MESSAGE_OVERHEAD
-        if self._chunk_start_ns is None:
-            self._chunk_start_ns = ns
-        if self._chunk_bytes >= self._chunk_size or (
-            self._max_span_ns is not None and ns - self._chunk_start_ns > self._max_span_ns
-        ):
+        self._chunk_first_ns = ns if first is None else min(first, ns)
+        self._chunk_last_ns = ns if last is None else max(last, ns)
+        if self._chunk_bytes >= self._chunk_size:
             self._end_chunk()
 
     def _end_chunk(self) -> None:
@@ -334,7 +345,7 @@ class EpisodeLogWriter:
             # Disk full or gone: the chunks already written stay recoverable.
             raise LogError(f"{self.path}: cannot write the log: {exc.strerror or exc}") from exc
         finally:
-            self._chunk_start_ns = None
+            self._chunk_first_ns = self._chunk_last_ns = None
             self._chunk_bytes = 0
 
 

@@ -202,9 +202,10 @@ def test_a_damaged_chunk_in_a_complete_file(complete_log, tmp_path) -> None:
     with pytest.raises(LogCorrupt, match="hil recover"):
         read_episode(bad)
     report = recover(bad)
-    assert report.chunks_lost == 1 and report.chunks_kept == len(_chunk_message_counts(complete_log)) - 1
+    counts = _chunk_message_counts(complete_log)
+    assert report.chunks_lost == 1 and report.chunks_kept == len(counts) - 1
     _, messages = _seeking_read(report.output)
-    assert 0 < len(messages) < 600 * 7
+    assert len(messages) == sum(n for _, n in counts) - counts[1][1]  # all but the damaged chunk's
 
 
 def test_an_mcap_file_that_is_not_an_episode_log(tmp_path) -> None:
