@@ -142,3 +142,31 @@ def test_can_garbage_frames() -> None:
     finally:
         attacker.shutdown()
         session.close()
+
+
+def _bench_fuzz():  # type: ignore[no-untyped-def]
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    if "bench_fuzz" in sys.modules:
+        return sys.modules["bench_fuzz"]
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_fuzz.py"
+    spec = importlib.util.spec_from_file_location("bench_fuzz", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["bench_fuzz"] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("transport", ["mavlink", "can"])
+def test_generated_inputs_both_ways_crash_nothing_and_apply_nothing_out_of_range(transport: str) -> None:
+    """A small run of ``benchmarks/bench_fuzz.py`` (its figures for 1e5 inputs are in docs/safety.md)."""
+    bench = _bench_fuzz()
+    run = {"mavlink": bench.fuzz_mavlink, "can": bench.fuzz_can}[transport]
+    result = asyncio.run(run(2000, 1))
+    assert result.crashes == 0, result.crash_reasons[:5]
+    assert result.out_of_range == 0
+    assert result.applied > 0, "some generated commands were valid: the applied path was exercised"
+    assert result.answering
