@@ -13,6 +13,7 @@ from click.testing import CliRunner
 from firmware_iface import ActuatorCommand, LinkConfigError, LinkTimeout, open_link
 from firmware_iface.transports.mavlink_keys import ENV_KEY, ENV_KEY_FILE
 from hil.cli import main
+from hil.logs import read_episode
 from sim.plant import Plant
 from sim.vehicle_mavlink import MavlinkVehicle
 from tests.links.conftest import SpyFirmware, connected, run
@@ -152,8 +153,11 @@ def test_hil_dive_signs_with_the_environment_key_and_names_signing_without_it(
         errors = [line for line in unsigned.output.splitlines() if line.startswith("Error:")]
         assert len(errors) == 1 and "signing" in errors[0] and "not armed" in errors[0], unsigned.output
         monkeypatch.setenv(ENV_KEY_FILE, str(_key_file(tmp_path, KEY)))
-        signed = CliRunner().invoke(main, args)
+        signed = CliRunner().invoke(main, [*args[:-1], str(tmp_path / "signed")])
         assert signed.exit_code == 0, signed.output
-        assert "timed_out" in signed.output or "completed" in signed.output
+        # Armed and flown (how the 1 s dive ended depends on how loaded the machine is).
+        [log] = (tmp_path / "signed").glob("*.mcap")
+        names = [e.name for e in read_episode(log).events]
+        assert "vehicle.armed" in names and "safe.commanded" in names, signed.output
     finally:
         _stop(proc)
