@@ -230,6 +230,7 @@ class EpisodeManager:
             return self._aborting(Intervention(t, ABORT, "vehicle.disarmed", "the vehicle disarmed itself", {}))
         nav = self.navigator.update(t, telemetry if fresh else None)
         for rejected in self.navigator.take_rejections():
+            self.result.navigation_rejections += 1
             self._event(t, "warning", "navigation.rejected",
                         f"{rejected.group} reading refused by the innovation gate", dataclasses.asdict(rejected))
         unhealthy = self.navigator.unhealthy_reason

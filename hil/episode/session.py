@@ -93,6 +93,7 @@ def summarise(result: EpisodeResult, metrics: Metrics | None = None) -> dict[str
         "jitter_p99_s": result.jitter_p99_s,
         "envelope_events": len(result.events),
         "safe_commanded": result.safe_commanded,
+        "navigation_rejections": result.navigation_rejections,
     }
     if metrics is not None and result.trajectory:
         for key, value in metrics(result).items():

@@ -70,6 +70,7 @@ class EpisodeResult:
         safe_commanded: True once the safe command went out (or could not, see reason).
         trajectory: rows of [t, x, y, z, phi, theta, psi, u, v, w, p, q, r] (filtered state) per tick.
         clock_start_s: the link clock's reading at episode time 0, s.
+        navigation_rejections: readings the navigation filter's innovation gate refused.
     """
 
     outcome: Outcome
@@ -84,3 +85,4 @@ class EpisodeResult:
     safe_commanded: bool = False
     trajectory: list[list[float]] = field(default_factory=list)
     clock_start_s: float = 0.0
+    navigation_rejections: int = 0

@@ -29,6 +29,7 @@ def test_one_fix_2000_m_off_is_refused_and_the_dive_goes_on(tmp_path: Path) -> N
     assert _filtered_surge_error(d) < 0.5
     rejected = [e for e in d.log.events if e.name == "navigation.rejected"]
     assert len(rejected) == 1 and rejected[0].values["group"] == "position"
+    assert d.log.results["navigation_rejections"] == 1
 
 
 def test_two_fixes_200_m_off_leave_the_surge_estimate_alone(tmp_path: Path) -> None:
