@@ -10,8 +10,11 @@ Both the bridge link and the vehicle server use this class.
 from __future__ import annotations
 
 import asyncio
+import errno
 import hashlib
+import hmac
 import logging
+import re
 from collections.abc import Callable
 from typing import Any, TypeAlias
 
@@ -19,6 +22,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
 from firmware_iface.errors import LinkConfigError, LinkError
+from firmware_iface.transports.mavlink_peers import Address, PeerTable
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +35,32 @@ _QUEUE_SIZE = 4096
 _MAX_BATCH = 64
 _MAX_DATAGRAM = 1400
 """Bytes per write at most, so a batch stays within one Ethernet frame on a real network."""
+
+
+DEVICE_FORMS = ("udpin:HOST:PORT", "udpout:HOST:PORT", "udp:HOST:PORT", "tcp:HOST:PORT", "tcpin:HOST:PORT",
+                "/dev/SERIAL[,BAUD]", "COMn[,BAUD]")
+"""The pymavlink connection strings a link or vehicle accepts."""
+
+_NET_DEVICE = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):(?P<host>[^:\s]*):(?P<port>[0-9]{1,5})$")
+_SERIAL_DEVICE = re.compile(r"^(/dev/[^\s,]+|COM[0-9]+)(,(?P<baud>[0-9]+))?$", re.IGNORECASE)
+
+
+def check_device(device: str) -> str:
+    """``device`` if it is a connection string of one of :data:`DEVICE_FORMS`.
+
+    pymavlink treats any string it does not recognise as a serial port name (and fails with an
+    unrelated error, or opens a file), so the forms are checked here first.
+
+    Raises:
+        LinkConfigError: any other string.
+    """
+    net = _NET_DEVICE.match(device) if isinstance(device, str) else None
+    if net is not None and net["host"] and int(net["port"]) <= 65535:
+        return device
+    if isinstance(device, str) and _SERIAL_DEVICE.match(device):
+        return device
+    raise LinkConfigError(
+        f"bad MAVLink connection string {device!r}; expected one of {', '.join(DEVICE_FORMS)}")
 
 
 def signing_key(key: bytes | str) -> bytes:
@@ -48,6 +78,40 @@ def signing_key(key: bytes | str) -> bytes:
     return bytes(key)
 
 
+class _VerifyingMAVLink(mavlink2.MAVLink):
+    """pymavlink's MAVLink 2 parser with the signature verified before the stream's timestamp moves.
+
+    pymavlink's own ``check_signature`` stores a packet's timestamp for its (link, system,
+    component) stream before it compares the signature, so one forged packet with a future
+    timestamp makes every later, correctly signed packet of that stream look like a replay.
+    Here a packet moves the stream's timestamp (and ours) only once its signature is good; the
+    replay rules are pymavlink's (newer than the stream's last; a new stream at most a minute old).
+    """
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        signing = self.signing
+        assert signing.secret_key is not None
+        digest = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()[:6]
+        if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
+            return False
+        tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+        timestamp = tlow + (thigh << 32)
+        stream = (msgbuf[-13], srcSystem, srcComponent)
+        last = signing.stream_timestamps.get(stream)
+        if last is not None and timestamp <= last:
+            return False  # a replay, or reordered
+        if last is None and timestamp + _NEW_STREAM_SLACK < signing.timestamp:
+            return False  # a new stream far in the past: a replay of an old session
+        signing.stream_timestamps[stream] = timestamp
+        signing.timestamp = max(signing.timestamp, timestamp)
+        return True
+
+
+_NEW_STREAM_SLACK = 6000 * 1000
+"""How far behind our own signing timestamp a new stream may start, 10 us units (one minute,
+pymavlink's rule)."""
+
+
 class MavEndpoint:
     """One pymavlink connection, MAVLink 2 only, optionally signing and enforcing signatures.
 
@@ -59,12 +123,15 @@ class MavEndpoint:
         link_id: signing link id (0..255).
         on_message: called on the loop thread with each accepted message.
         on_bad: called with a reason for each datagram part that failed to parse or verify.
+
+    Raises:
+        LinkConfigError: ``device`` is not one of :data:`DEVICE_FORMS`.
     """
 
     def __init__(self, device: str, *, source_system: int, source_component: int,
                  on_message: Callable[[Message], None], on_bad: Callable[[str], None],
                  key: bytes | None = None, link_id: int = 0) -> None:
-        self.device = device
+        self.device = check_device(device)
         self.source_system = source_system
         self.source_component = source_component
         self.key = key
@@ -79,6 +146,8 @@ class MavEndpoint:
         self.send_dropped = 0
         self.error: BaseException | None = None
         self._datagrams = False
+        self.peers: PeerTable | None = None
+        """For a listening UDP connection (``udpin``, ``udp``), the addresses we answer; else None."""
 
     @property
     def local_port(self) -> int | None:
@@ -108,7 +177,7 @@ class MavEndpoint:
             raise LinkError(f"cannot open MAVLink connection {self.device!r}: {exc}") from exc
         # mavutil picks its dialect from the MAVLINK20 environment variable and may switch the
         # global dialect on the first v2 byte; we pin our own MAVLink 2 parser instead.
-        conn.mav = mavlink2.MAVLink(conn, srcSystem=self.source_system, srcComponent=self.source_component)
+        conn.mav = _VerifyingMAVLink(conn, srcSystem=self.source_system, srcComponent=self.source_component)
         conn.mav.robust_parsing = True
         conn.first_byte = False
         conn.WIRE_PROTOCOL_VERSION = "2.0"
@@ -117,6 +186,9 @@ class MavEndpoint:
         self._conn = conn
         self._fd = conn.fd if isinstance(conn.fd, int) else conn.port.fileno()
         self._datagrams = isinstance(conn, (mavutil.mavudp, mavutil.mavmcast))
+        if isinstance(conn, mavutil.mavudp) and conn.udp_server:
+            # We do the listening socket's sendto/recvfrom ourselves: see mavlink_peers.
+            self.peers = PeerTable()
         loop.add_reader(self._fd, self._on_readable)
         self._writer = asyncio.create_task(self._write_loop(), name=f"mavlink-writer {self.device}")
 
@@ -159,7 +231,10 @@ class MavEndpoint:
                 # One write per batch: a telemetry burst is one datagram, not six sendto() calls
                 # (each of which costs a trip through the kernel's loopback path).
                 for chunk in _pack(conn.mav, batch):
-                    conn.write(chunk)
+                    if self.peers is None:
+                        conn.write(chunk)
+                    else:
+                        self._send_to_peers(conn.port, chunk)
                 self.sent += len(batch)
             except OSError as exc:
                 # UDP send errors are swallowed inside pymavlink; this is TCP or serial failing.
@@ -169,13 +244,32 @@ class MavEndpoint:
                 for _ in batch:
                     self._queue.task_done()
 
+    def _send_to_peers(self, sock: Any, chunk: bytes) -> None:
+        assert self.peers is not None
+        for address in self.peers.live():
+            try:
+                sock.sendto(chunk, address)
+            except OSError:
+                pass  # as pymavlink's own UDP write: a peer gone away must not stop the others
+
+    def _receive(self, conn: Any) -> tuple[bytes, Address | None]:
+        if self.peers is None:
+            return conn.recv(_RECV_BYTES), None
+        try:
+            data, address = conn.port.recvfrom(_RECV_BYTES)
+        except OSError as exc:
+            if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                return b"", None
+            raise
+        return data, address
+
     def _on_readable(self) -> None:
         conn = self._conn
         if conn is None:
             return
         for _ in range(_MAX_DATAGRAMS_PER_WAKE):
             try:
-                data = conn.recv(_RECV_BYTES)
+                data, address = self._receive(conn)
             except OSError as exc:
                 self.error = exc
                 self._on_bad(f"receive failed: {exc}")
@@ -197,6 +291,10 @@ class MavEndpoint:
                 if msg.get_type() in ("BAD_DATA", "UNKNOWN"):
                     self._on_bad(f"{msg.get_type()}: {getattr(msg, 'reason', 'unknown message id')}")
                     continue
+                if address is not None:
+                    # A message that passed the parser (with signing on: correctly signed) makes
+                    # its sender a peer; before that it gets nothing back.
+                    self.peers.heard(address)  # type: ignore[union-attr]
                 try:
                     self._on_message(msg)
                 except Exception as exc:

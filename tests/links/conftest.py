@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import itertools
+import math
 from collections.abc import AsyncIterator, Coroutine
 from dataclasses import dataclass
 from typing import Any
@@ -36,11 +37,24 @@ def run(coro: Coroutine[Any, Any, Any], timeout: float = 20.0) -> Any:
     return asyncio.run(bounded())
 
 
-class SpyFirmware(Firmware):
-    """A Firmware that records every command it was asked to apply."""
+@pytest.fixture(autouse=True)
+def _no_signing_key_in_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A key in the developer's environment would make every MAVLink link of the tests sign."""
+    monkeypatch.delenv("MULLAYA_SIGNING_KEY", raising=False)
+    monkeypatch.delenv("MULLAYA_SIGNING_KEY_FILE", raising=False)
 
-    def __init__(self, plant: Plant, **kwargs: Any) -> None:
+
+class SpyFirmware(Firmware):
+    """A Firmware that records every command it was asked to apply.
+
+    ``deadman=False`` switches the deadman off (a test that must stay armed and applying without
+    a steady command stream); no configuration of the real firmware can do that.
+    """
+
+    def __init__(self, plant: Plant, *, deadman: bool = True, **kwargs: Any) -> None:
         super().__init__(plant, **kwargs)
+        if not deadman:
+            self.deadman_s = math.inf
         self.handled: list[Any] = []
 
     def handle_command(self, command: Any) -> bool:
