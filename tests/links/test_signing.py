@@ -23,13 +23,22 @@ def _unsigned_command_datagram(cmd: ActuatorCommand) -> bytes:
     return profile.encode_command(cmd).pack(mav)
 
 
+async def _until(predicate, timeout: float) -> None:  # type: ignore[no-untyped-def]
+    """Wait until ``predicate()``, at most ``timeout`` s (polling: the vehicle runs on the same loop)."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError("condition not met in time")
+        await asyncio.sleep(0.01)
+
+
 def test_right_key_is_accepted_and_forged_commands_are_not_applied() -> None:
     async def body() -> None:
         async with connected("mavlink", vehicle_options={"signing_key": KEY}, link_options={"signing_key": KEY}) as h:
             link = h.link
             await link.arm(timeout=3.0)
             await link.send_command(ActuatorCommand(1000.0, 0.0, 0.0))
-            await asyncio.sleep(0.2)
+            await _until(lambda: h.firmware.handled, 2.0)
             assert [c.propeller_rpm for c in h.firmware.handled] == [pytest.approx(1000.0)]
             assert link.health().dropped == 0
             # The bridge beats under its own system id, never the ground stations' 255.
@@ -39,7 +48,7 @@ def test_right_key_is_accepted_and_forged_commands_are_not_applied() -> None:
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
                 sock.sendto(_unsigned_command_datagram(ActuatorCommand(3000.0, 0.3, 0.3)),
                             ("127.0.0.1", h.vehicle.local_port))  # type: ignore[union-attr]
-            await asyncio.sleep(0.3)
+            await _until(lambda: h.firmware.rejected_commands > rejected, 2.0)
             assert len(h.firmware.handled) == 1
             assert h.firmware.rejected_commands == rejected + 1
             assert link.status is not None and link.status.rejected_commands >= rejected  # reported on the wire
@@ -93,10 +102,10 @@ def test_replayed_or_reordered_commands_are_stale() -> None:
             newer = profile.encode_command(ActuatorCommand(1000.0, 0.0, 0.0, time_s=10.0)).pack(mav)
             older = profile.encode_command(ActuatorCommand(2000.0, 0.0, 0.0, time_s=9.0)).pack(mav)
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-                for datagram in (newer, older, newer):
+                for k, datagram in enumerate((newer, older, newer), start=1):
                     sock.sendto(datagram, ("127.0.0.1", h.vehicle.local_port))  # type: ignore[union-attr]
-                    await asyncio.sleep(0.02)
-            await asyncio.sleep(0.1)
+                    # one at a time: each is judged against the one before
+                    await _until(lambda k=k: len(firmware.handled) + firmware.rejected_commands >= k, 2.0)
             # The replay of `newer` carries the same stamp: not older, so applied again (idempotent).
             assert [c.propeller_rpm for c in firmware.handled] == [pytest.approx(1000.0)] * 2
             assert firmware.rejected_commands == 1
@@ -112,14 +121,6 @@ def _forged_heartbeat(system: int, component: int, link_id: int, ahead_s: float)
     mav.signing.link_id = link_id
     mav.signing.timestamp = int((time.time() - 1420070400 + ahead_s) * 1e5)  # 10 us since 2015
     return mav.heartbeat_encode(mavlink2.MAV_TYPE_SUBMARINE, mavlink2.MAV_AUTOPILOT_GENERIC, 0, 0, 0).pack(mav)
-
-
-async def _until(predicate, timeout: float) -> None:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError("condition not met in time")
-        await asyncio.sleep(0.01)
 
 
 def test_one_forged_packet_with_a_future_timestamp_locks_nobody_out() -> None:
