@@ -1,10 +1,11 @@
 """The three learning campaigns over several seeds, side by side with PID and the paper (prints a table).
 
-Each campaign is ``hil campaign SCENARIO --seed N --yes`` on the embedded SIL plant, in its own run
-directory under ``--out`` (re-running resumes instead of starting over). Run:
+The campaigns are one ``hil sweep`` (Ray; each campaign ``hil campaign SCENARIO --seed N --yes`` on
+the embedded SIL plant, in its own run directory under ``--out``; re-running resumes). This script
+adds the bench's own columns and the depth3 test. Run:
 
-    python benchmarks/bench_campaigns.py [--seeds 3] [--first-seed 0] [--episodes 10] [--jobs 2]
-        [--scenarios waypoint depth path] [--out runs/bench] [-- HIL_CAMPAIGN_OPTIONS...]
+    python benchmarks/bench_campaigns.py [--seeds 3] [--first-seed 0] [--episodes 10]
+        [--scenarios waypoint depth path] [--out runs/bench] [--set KEY=VALUE ...] [--address RAY]
 
 This is long: each training iteration takes up to a minute, so 3 scenarios x 3 seeds x 10 episodes
 is of the order of an hour or more on 2 cores.
@@ -22,7 +23,6 @@ import re
 import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -83,42 +83,31 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--scenarios", nargs="+", default=["waypoint", "depth", "path"])
     parser.add_argument("--out", type=Path, default=Path("runs/bench"))
-    parser.add_argument("--jobs", type=int, default=1, help="Campaigns run at once (one per core at most).")
     parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                        help="Passed on to hil sweep --set (a scenario key for every campaign).")
+    parser.add_argument("--address", default=None, help="A Ray cluster to run on (hil sweep --address).")
     parser.add_argument("--report-only", action="store_true",
                         help="Run nothing: print the table from the run directories' summary.json files.")
-    parser.add_argument("campaign_args", nargs="*", help="Passed on to hil campaign (after --), e.g. -- --policy-seconds 0")
     args = parser.parse_args()
-    runs = [(name, seed) for name in args.scenarios for seed in range(args.first_seed, args.first_seed + args.seeds)]
-
-    def one(name: str, seed: int) -> tuple[str, int, dict | None, str]:
-        run = args.out / f"{name}-s{seed}"
-        if args.report_only:
-            if not (run / "summary.json").exists():
-                return name, seed, None, f"no {run / 'summary.json'}"
-            summary = json.loads((run / "summary.json").read_text())
-            if name == "depth" and (run / "depth3.json").exists():
-                summary["_depth3"] = json.loads((run / "depth3.json").read_text())
-            return name, seed, summary, "read"
+    if not args.report_only:
+        cmd = [sys.executable, "-m", "hil.cli", "sweep", *args.scenarios, "--seeds", str(args.seeds),
+               "--first-seed", str(args.first_seed), "--episodes", str(args.episodes), "--out", str(args.out),
+               *(x for kv in args.sets for x in ("--set", kv)), *(["--address", args.address] if args.address else [])]
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "hil.cli", "campaign", name, "--seed", str(seed), "--episodes",
-                               str(args.episodes), "--run-dir", str(run), "--yes", *args.campaign_args],
-                              capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-        if proc.returncode != 0:
-            return name, seed, None, f"FAILED ({proc.stderr.strip().splitlines()[-1:]})"
-        summary = json.loads((run / "summary.json").read_text())
-        summary["_wall_s"] = wall
-        if name == "depth":
-            summary["_depth3"] = depth3(run, summary, seed)
-        return name, seed, summary, f"done in {wall:.0f} s"
-
+        proc = subprocess.run(cmd)
+        print(f"hil sweep: exit {proc.returncode} after {time.perf_counter() - t0:.0f} s", flush=True)
     summaries: dict[str, list[dict]] = {}
-    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        for name, seed, summary, status in pool.map(lambda r: one(*r), runs):
-            print(f"{name} seed {seed}: {status}", flush=True)
-            if summary is not None:
-                summaries.setdefault(name, []).append(summary)
+    for name in args.scenarios:
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
+            run = args.out / f"{name}-s{seed}"
+            if not (run / "summary.json").exists():
+                print(f"{name} seed {seed}: no {run / 'summary.json'}", flush=True)
+                continue
+            summary = json.loads((run / "summary.json").read_text())
+            if name == "depth":
+                summary["_depth3"] = depth3(run, summary, seed)
+            summaries.setdefault(name, []).append(summary)
     print()
     print(f"learning campaigns, {args.seeds} seeds, {args.episodes} learning dives each; median [min, max]")
     print(f"{'scenario':>9} {'metric':>15} {'PID':>28} {'PILCO best tested':>28} {'best completed test':>28} "
