@@ -16,6 +16,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
             "Run the SIL plant open loop with constant commands, starting level and..."),
     "sil": ("hil.commands.sil", "sil_command", "Run the SIL plant as a vehicle on MAVLink or CAN."),
     "dive": ("hil.commands.dive", "dive_command", "Run one dive (episode) and log it."),
+    "preflight": ("hil.commands.preflight", "preflight_command",
+                  "Check link, sensors, depth, attitude, actuators and deadman; exit 4 if any..."),
     "review": ("hil.commands.review", "review_command",
                "Summarise an episode log and plot it (path, depth, attitude, commands, errors)."),
     "recover": ("hil.commands.recover", "recover_command",

@@ -193,3 +193,17 @@ def test_stock_ground_station_sees_a_submarine(mavproxy: list[str], tmp_path: Pa
     assert attitude and math.isfinite(float(attitude.group(2).rstrip(",")))
     pressure = re.search(r"SCALED_PRESSURE \{time_boot_ms : \d+, press_abs : (\S+), press_diff : (\S+),", out)
     assert pressure and float(pressure.group(2).rstrip(",")) > 50.0  # about 100 hPa per metre of depth
+
+
+def test_preflight_over_mavlink_against_hil_sil_in_its_own_process() -> None:
+    from click.testing import CliRunner
+
+    from hil.cli import main
+
+    proc, port = _start_sil()
+    try:
+        result = CliRunner().invoke(main, ["preflight", "--link", f"mavlink:udpout:127.0.0.1:{port}"])
+        assert result.exit_code == 0, result.output
+        assert result.output.count("PASS") == 8 and "FAIL" not in result.output
+    finally:
+        assert _stop(proc) == 0

@@ -1,0 +1,72 @@
+"""The preflight checklist: passes on a healthy vehicle, fails (and arms nothing) on an injected fault."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from hil.cli import main
+from hil.commands.compose import make_link
+from hil.episode.preflight import PreflightLimits, require, run_preflight
+from hil.episode.states import PreflightError
+from hil.errors import ExitCode
+
+
+def _preflight(faults: tuple[str, ...] = (), *, hide_faults: bool = False):  # type: ignore[no-untyped-def]
+    async def body():  # type: ignore[no-untyped-def]
+        link = make_link("sil:", faults=faults)
+        if hide_faults:  # a vehicle that cannot tell its rudder is stuck: only the sweep can
+            link.firmware.plant.active_faults = lambda: ()  # type: ignore[attr-defined]
+        try:
+            report = await run_preflight(link)
+            return report, link.status
+        finally:
+            await link.close()
+
+    return asyncio.run(body())
+
+
+def test_a_healthy_sil_vehicle_passes_every_check_and_ends_disarmed() -> None:
+    report, status = _preflight()
+    assert report.passed, report.checks
+    assert [c.name for c in report.checks] == ["link", "telemetry", "depth", "attitude", "actuator.rudder",
+                                               "actuator.elevator", "actuator.propeller", "deadman"]
+    assert report.depth_offset_m is not None and abs(report.depth_offset_m) < 0.5
+    assert status is not None and not status.armed
+    require(report)  # raises nothing
+
+
+def test_a_stuck_rudder_the_vehicle_reports_fails_before_anything_is_armed() -> None:
+    report, status = _preflight(("stuck:rudder=0@0",))
+    assert report.failed == ["actuator.rudder"] and "stuck:rudder" in report.checks[-1].detail
+    assert "arm" not in [c.name for c in report.checks] and status is not None and not status.armed
+    with pytest.raises(PreflightError, match="actuator.rudder"):
+        require(report)
+
+
+def test_a_stuck_rudder_the_vehicle_does_not_report_fails_the_sweep() -> None:
+    report, status = _preflight(("stuck:rudder=0@0",), hide_faults=True)
+    assert report.failed == ["actuator.rudder"], report.checks
+    rudder = next(c for c in report.checks if c.name == "actuator.rudder")
+    assert "worst error 5.00 deg" in rudder.detail
+    assert status is not None and not status.armed, "disarmed again after the sweep"
+
+
+def test_frozen_telemetry_fails_the_freshness_check() -> None:
+    report, _ = _preflight(("dropout:depth@0",))
+    assert "telemetry" in report.failed and "depth.depth_m" in report.checks[1].detail
+
+
+def test_hil_preflight_exits_4_naming_the_failed_check() -> None:
+    result = CliRunner().invoke(main, ["preflight", "--link", "sil:", "--fault", "stuck:rudder=0@0"])
+    assert result.exit_code == ExitCode.PREFLIGHT_FAILED, result.output
+    assert "FAIL  actuator.rudder" in result.output and result.output.strip().splitlines()[-1].startswith("Error: ")
+    ok = CliRunner().invoke(main, ["preflight", "--link", "sil:", "--json"])
+    assert ok.exit_code == 0 and json.loads(ok.output)["passed"] is True
+
+
+def test_limits_are_a_typed_value() -> None:
+    assert PreflightLimits().deadman_s == 0.5 and PreflightLimits(fin_rad=0.05).fin_rad == 0.05
