@@ -25,7 +25,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "campaign": ("hil.commands.campaign", "campaign_command",
                  "Learn SCENARIO's controller with PILCO: explore, then train and dive, side by..."),
     "sweep": ("hil.commands.sweep", "sweep_command",
-              "Run SCENARIO... x seeds x the grid's values as learning campaigns on Ray, then..."),
+              "Run SCENARIO... x seeds x the grid's values as learning campaigns on Ray,..."),
     "train": ("hil.commands.campaign", "train_command",
               "Train the next policy of the campaign in RUN_DIR from its dive logs, and report."),
 }
