@@ -23,7 +23,7 @@ from hil.learning.controllers import (
     PerturbedPolicyController,
     PolicyController,
 )
-from hil.learning.dataset import episode_data, measurement_noise, run_dataset
+from hil.learning.dataset import episode_data, flown_cost, measurement_noise, run_dataset
 from hil.learning.runstate import (
     RunState,
     best_flown,
@@ -31,7 +31,7 @@ from hil.learning.runstate import (
     training_of,
     warm_start_iteration,
 )
-from hil.learning.spec import LearningSpec, saturating_cost
+from hil.learning.spec import LearningSpec
 from hil.learning.train import (
     TrainReport,
     load_hyper,
@@ -185,7 +185,8 @@ class Campaign:
         self.hooks.on_stage(f"episode {index}: policy {training['iteration']}")
         path = self.state.path("episodes", f"{index:03d}-policy.mcap")
         result = await self._fly(PolicyController(self.spec, policy, policy_hash, "train"), "train", path,
-                                 seed=self.settings.seed * 1000 + index, label="policy", policy_hash=policy_hash)
+                                 seed=self.settings.seed * 1000 + index, label="policy", policy_hash=policy_hash,
+                                 predicted_cost=training["predicted_cost"])
         test_path = self.state.path("tests", f"{index:03d}-policy.mcap")
         test_ctrl = PolicyController(self.spec, policy, policy_hash, "test")
         test = await self._fly(test_ctrl, "test", test_path, seed=self.settings.seed * 1000 + 500 + index,
@@ -272,20 +273,17 @@ class Campaign:
         return report
 
     async def _fly(self, controller: Controller, phase: str, path: Path, *, seed: int, label: str,
-                   policy_hash: str | None = None) -> EpisodeResult:
+                   policy_hash: str | None = None, predicted_cost: float | None = None) -> EpisodeResult:
         duration = self.spec.scenario.duration_s(phase)
         meta = {"scenario": self.spec.scenario.name, "controller": label, "phase": phase, "policy_hash": policy_hash,
-                "campaign_seed": self.settings.seed, "seed": seed}
+                "campaign_seed": self.settings.seed, "seed": seed, "predicted_cost": predicted_cost,
+                "horizon": self.spec.horizon}
         return await self.flyer.fly(controller, duration_s=duration, log_path=path, seed=seed, metadata=meta)
 
     def _record(self, index: int, kind: str, path: Path, result: EpisodeResult, training: dict[str, Any] | None,
                 metrics: dict[str, Any] | None, report: TrainReport | None) -> None:
         data = episode_data(path, self.spec, smooth=False)  # the real cost: what the navigation filter saw
-        horizon = self.spec.horizon
-        flown = data.states[1 : horizon + 1]
-        cost = float(np.sum(saturating_cost(flown, self.spec))) if len(data.states) > 1 else None
-        if cost is not None and result.abort is not None:
-            cost += float(horizon - len(flown))  # an aborted dive pays the full cost for what it did not fly
+        cost = flown_cost(data, self.spec, aborted=result.abort is not None)
         row: dict[str, Any] = {
             "index": index, "controller": kind, "log": str(path.relative_to(self.state.root)),
             "cost": cost, "ticks": result.ticks, "aborted": result.abort is not None,

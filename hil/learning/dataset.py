@@ -20,7 +20,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from firmware_iface.angles import wrap_angle
-from hil.learning.spec import LearningSpec, is_memory, memory_columns
+from hil.learning.spec import LearningSpec, is_memory, memory_columns, saturating_cost
 from hil.logs import EpisodeLog, LogError, read_episode
 
 
@@ -206,3 +206,13 @@ def run_dataset(paths: list[Path], spec: LearningSpec, *, max_per_log: int | Non
         empty = np.zeros((0, spec.state_dim))
         return (empty, np.zeros((0, spec.action_dim)), empty), infos
     return (np.concatenate(xs), np.concatenate(us), np.concatenate(ys)), infos
+
+
+def flown_cost(data: EpisodeData, spec: LearningSpec, *, aborted: bool) -> float | None:
+    """The saturating cost a dive really flew over the training horizon (None without two ticks);
+    an aborted dive pays the full per-step cost for the steps it did not fly."""
+    if len(data.states) < 2:
+        return None
+    flown = data.states[1 : spec.horizon + 1]
+    cost = float(np.sum(saturating_cost(flown, spec)))
+    return cost + float(spec.horizon - len(flown)) if aborted else cost

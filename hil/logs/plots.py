@@ -39,16 +39,23 @@ def write_plots(log: EpisodeLog, out_dir: str | pathlib.Path, *, prefix: str = "
     """
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    makers = (_path3d, _depth, _attitude, _commands, _errors)
     paths = []
-    for name, make in zip(PLOT_NAMES, makers):
-        fig = Figure(figsize=(10, 6.5), dpi=_DPI, layout="constrained")
-        FigureCanvasAgg(fig)
-        make(fig, log)
+    for name, fig in figures(log):
         path = out / f"{prefix}{name}.png"
         fig.savefig(path)
         paths.append(path)
     return paths
+
+
+def figures(log: EpisodeLog) -> list[tuple[str, Figure]]:
+    """The five review figures, by the names of :data:`PLOT_NAMES` (for files or an HTML report)."""
+    out = []
+    for name, make in zip(PLOT_NAMES, (_path3d, _depth, _attitude, _commands, _errors)):
+        fig = Figure(figsize=(10, 6.5), dpi=_DPI, layout="constrained")
+        FigureCanvasAgg(fig)
+        make(fig, log)
+        out.append((name, fig))
+    return out
 
 
 def _title(fig: Figure, log: EpisodeLog, what: str) -> None:
@@ -146,6 +153,7 @@ def _commands(fig: Figure, log: EpisodeLog) -> None:
         drawn = _line(ax, req["t_s"], req[key] * scale, "--", label="requested", drawstyle="steps-post")
         drawn |= _line(ax, app["t_s"], app[key] * scale, "-", label="applied (after envelope)", drawstyle="steps-post")
         drawn |= _line(ax, raw["t_s"], raw[key] * scale, ":", label="feedback", alpha=0.7)
+        _shade_limited(ax, req, app, key)
         if not drawn:
             _no_data(ax)
         else:
@@ -155,6 +163,17 @@ def _commands(fig: Figure, log: EpisodeLog) -> None:
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("t [s]")
     _title(fig, log, "Commands")
+
+
+def _shade_limited(ax, req: dict, app: dict, key: str) -> None:
+    """Shade where the envelope let through less than was asked (a clamp, a rate limit, a recovery)."""
+    t = np.asarray(app["t_s"], float)
+    if not t.size or len(req["t_s"]) != t.size:
+        return
+    limited = np.abs(np.asarray(req[key], float) - np.asarray(app[key], float)) > 1e-6 * max(1.0, float(np.nanmax(np.abs(req[key]))))
+    if limited.any():
+        ax.fill_between(t, 0, 1, where=limited, step="post", color="tab:red", alpha=0.12,
+                        transform=ax.get_xaxis_transform(), label="limited by the envelope")
 
 
 def _errors(fig: Figure, log: EpisodeLog) -> None:
