@@ -19,7 +19,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "preflight": ("hil.commands.preflight", "preflight_command",
                   "Check link, sensors, depth, attitude, actuators and deadman; exit 4 if any..."),
     "report": ("hil.commands.report", "report_command",
-               "Write one self-contained HTML report of a campaign (RUN_DIR) or a dive (LOG.mcap)."),
+               "Write a self-contained HTML report of a campaign (RUN_DIR) or a dive (LOG.mcap)."),
     "review": ("hil.commands.review", "review_command",
                "Summarise an episode log and plot it (path, depth, attitude, commands, errors)."),
     "recover": ("hil.commands.recover", "recover_command",

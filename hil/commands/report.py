@@ -1,5 +1,7 @@
 """``hil report RUN_DIR|LOG.mcap [-o OUT.html]``: one self-contained HTML report of a campaign or a dive.
 
+Plotting is imported when a report is written, not for ``--help``.
+
 A campaign's report: its settings and recipe, the PID / PILCO / paper table, every dive's cost
 (flown and predicted) and task metric, and the campaign's plots. A dive's: ``hil.logs.report``,
 plus for a policy dive of a campaign its flown cost beside the cost the model predicted.
@@ -14,8 +16,6 @@ from typing import Any
 
 import click
 
-from hil.logs.report import image, new_figure, page, png, table
-
 
 def dive_html(log_path: Path) -> str:
     """The report of one dive's log (``hil review LOG --report`` and ``hil report LOG``)."""
@@ -28,6 +28,8 @@ def dive_html(log_path: Path) -> str:
 
 def _policy_section(log: Any) -> list[tuple[str, str]]:
     """Predicted against flown cost, for a campaign's policy dive (its metadata names the prediction)."""
+    from hil.logs.report import table
+
     predicted = log.metadata.get("predicted_cost")
     if predicted is None or not log.metadata.get("scenario"):
         return []
@@ -50,6 +52,7 @@ def _policy_section(log: Any) -> list[tuple[str, str]]:
 def campaign_html(run_dir: Path) -> str:
     """The report of a campaign's run directory (its ``summary.json`` and ``campaign.json``)."""
     from hil.learning.runstate import RunState
+    from hil.logs.report import image, page, table
 
     state = RunState.open(run_dir)
     summary_path = run_dir / "summary.json"
@@ -76,6 +79,8 @@ def campaign_html(run_dir: Path) -> str:
 
 
 def _cost_figure(episodes: list[dict[str, Any]]) -> str:
+    from hil.logs.report import new_figure, png
+
     fig, (ax,) = new_figure(1)
     idx = [e["index"] for e in episodes]
     ax.plot(idx, [e.get("cost") for e in episodes], "o-", label="flown cost")
@@ -90,6 +95,8 @@ def _cost_figure(episodes: list[dict[str, Any]]) -> str:
 
 
 def _metric_figure(episodes: list[dict[str, Any]], metric: str, pid: dict[str, Any] | None) -> str:
+    from hil.logs.report import new_figure, png
+
     fig, (ax,) = new_figure(1)
     tested = [(e["index"], e[metric]) for e in episodes if e.get(metric) is not None]
     if tested:
@@ -105,6 +112,8 @@ def _metric_figure(episodes: list[dict[str, Any]], metric: str, pid: dict[str, A
 
 
 def _png_file(path: Path) -> str:
+    from hil.logs.report import image
+
     return image("data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii"), path.stem)
 
 
@@ -113,7 +122,7 @@ def _png_file(path: Path) -> str:
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Where to write [default: RUN_DIR/report.html, or LOG.html beside the log].")
 def report_command(target: Path, output: Path | None) -> None:
-    """Write one self-contained HTML report of a campaign (RUN_DIR) or a dive (LOG.mcap)."""
+    """Write a self-contained HTML report of a campaign (RUN_DIR) or a dive (LOG.mcap)."""
     if target.is_dir():
         html, default = campaign_html(target), target / "report.html"
     else:

@@ -26,12 +26,11 @@ Noise models (documented; set them from the sensor datasheet or the scenario):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
-from scipy.stats import chi2
 
 from firmware_iface.angles import wrap_angle
 from firmware_iface.messages import Telemetry
@@ -51,7 +50,14 @@ GATE_FALSE_ALARM = 1e-4
 """Probability that a consistent reading fails the innovation gate (per group and snapshot)."""
 UNHEALTHY_AFTER = 5
 """Readings of one sensor group refused in a row before the filter calls itself unhealthy."""
-_GATE = {n: float(chi2.ppf(1.0 - GATE_FALSE_ALARM, n)) for n in (1, 2, 3)}
+
+
+@functools.cache
+def gate_threshold(dof: int) -> float:
+    """The chi-square gate on a reading's normalised innovation with ``dof`` components."""
+    from scipy.stats import chi2  # on first use: scipy.stats alone takes a second to import
+
+    return float(chi2.ppf(1.0 - GATE_FALSE_ALARM, dof))
 
 
 @dataclass(frozen=True)
@@ -123,14 +129,20 @@ def _kinematics(x: np.ndarray) -> np.ndarray:
     ])
 
 
-class _Ekf(ExtendedKalmanFilter):
-    """filterpy's EKF with the nonlinear state prediction of the kinematics (Euler step)."""
+@functools.cache
+def _ekf_class() -> type:
+    """filterpy's EKF with the nonlinear state prediction of the kinematics (Euler step); imported on
+    first use, since filterpy pulls in much of scipy and a command's ``--help`` should not wait for it."""
+    from filterpy.kalman import ExtendedKalmanFilter
 
-    dt = 0.1
+    class _Ekf(ExtendedKalmanFilter):  # type: ignore[misc]
+        dt = 0.1
 
-    def predict_x(self, u: object = 0) -> None:
-        x = self.x[:, 0]
-        self.x = (x + self.dt * _kinematics(x)).reshape(-1, 1)
+        def predict_x(self, u: object = 0) -> None:
+            x = self.x[:, 0]
+            self.x = (x + self.dt * _kinematics(x)).reshape(-1, 1)
+
+    return _Ekf
 
 
 class NavigationFilter:
@@ -138,7 +150,7 @@ class NavigationFilter:
 
     def __init__(self, noise: NavNoise | None = None) -> None:
         self.noise = noise or NavNoise()
-        self._ekf = _Ekf(dim_x=12, dim_z=1)
+        self._ekf = _ekf_class()(dim_x=12, dim_z=1)
         self._t: float | None = None
         self._fused: set[str] = set()
         self._in_a_row: dict[str, int] = {group: 0 for group in _GROUPS}
@@ -256,7 +268,7 @@ class NavigationFilter:
             y[wrap] = wrap_angle(y[wrap])
         S = ekf.P[np.ix_(rows, rows)] + variance * np.eye(len(rows))
         distance2 = float(y @ np.linalg.solve(S, y))
-        threshold = _GATE[len(rows)]
+        threshold = gate_threshold(len(rows))
         if group not in self._fused or distance2 <= threshold:
             self._fused.add(group)
             self._in_a_row[group] = 0
