@@ -11,6 +11,7 @@ from rich.console import Console
 
 from firmware_iface.messages import ActuatorCommand
 from hil.commands.compose import make_link
+from hil.commands.foxglove_options import foxglove_options, live_view, make_scene, resolve_origin
 from hil.commands.live import LiveStatus
 from hil.commands.signals import run_stoppable
 from hil.control.base import Controller
@@ -88,10 +89,12 @@ def default_log_path(log_dir: Path, label: str, seed: int) -> Path:
 @click.option("--realtime/--virtual-time", default=False, show_default=True, help="Run the SIL plant on the wall clock.")
 @click.option("--navigation", type=click.Choice(["ekf", "raw"]), default="ekf", show_default=True,
               help="What controllers see: the navigation filter, or raw sensor readings (no observer).")
+@foxglove_options
 def dive_command(
     url: str, scenario_name: str | None, controller_kind: str, command: str | None, policy_file: Path | None,
     envelope_file: Path | None, log_dir: Path, duration: float | None, rate: float | None, seed: int,
     noise: float | None, faults: tuple[str, ...], realtime: bool, navigation: str,
+    foxglove: str | None = None, origin: str | None = None,
 ) -> None:
     """Run one dive (episode) and log it. The envelope is validated before anything is armed."""
     scenario = load_scenario(scenario_name) if scenario_name else None
@@ -115,13 +118,14 @@ def dive_command(
         "navigation": navigation,
     }
     metrics = scenario.metrics if scenario is not None else None
+    scene = make_scene(envelope, scenario, resolve_origin(origin, scenario), duration_s=duration)
 
     console = Console(stderr=True)
-    with LiveStatus(console) as live:
+    with live_view(foxglove) as server, LiveStatus(console) as live:
         result = run_stoppable(run_dive(
             link, controller, envelope, rate_hz=rate_hz, duration_s=duration, log_path=log_path,
             metadata=metadata, nav_noise=NavNoise.uniform(max(noise if noise is not None else (scenario.noise_variance if scenario else 0.005), 1e-4)),
-            metrics=metrics, on_tick=live, raw_navigation=navigation == "raw",
+            metrics=metrics, on_tick=live, raw_navigation=navigation == "raw", scene=scene, sink=server,
         ))  # fmt: skip
     if live.last_line:
         click.echo(live.last_line)

@@ -8,17 +8,21 @@ import json
 import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from firmware_iface.link import Link
 from hil.control.base import Controller
 from hil.episode.manager import EpisodeManager, TickInfo
 from hil.episode.states import EpisodeResult
+from hil.logs.sink import MessageSink
 from hil.logs.writer import EpisodeLogWriter
 from hil.navigation.ekf import NavigationFilter, NavNoise
 from hil.navigation.raw import RawNavigator
 from hil.safety.config import EnvelopeConfig
 from hil.safety.envelope import SafetyEnvelope
+
+if TYPE_CHECKING:
+    from hil.foxglove.dive_scene import DiveScene
 
 Metrics = Callable[[EpisodeResult], Mapping[str, Any]]
 
@@ -42,6 +46,8 @@ async def run_dive(
     on_tick: Callable[[TickInfo], None] | None = None,
     position_guess: tuple[float, float] = (0.0, 0.0),
     raw_navigation: bool = False,
+    scene: DiveScene | None = None,
+    sink: MessageSink | None = None,
 ) -> EpisodeResult:
     """Run one episode and log it to ``log_path`` (MCAP), with results in the log's metadata.
 
@@ -49,6 +55,8 @@ async def run_dive(
         metrics: computes task results (arrival time, RMSE, ...) from the episode's result; they
             go into the log's results metadata beside the outcome and loop timing.
         raw_navigation: controllers see the raw readings (no observer) instead of the filter.
+        scene: the dive's Foxglove scene (``hil.foxglove.dive_scene``), written into the log.
+        sink: also hands every logged message to this sink (the live Foxglove server).
 
     Raises:
         asyncio.CancelledError: after the safe state was commanded and the log closed.
@@ -67,8 +75,11 @@ async def run_dive(
         rate_hz=rate_hz,
         duration_s=duration_s, on_tick=on_tick, position_guess=position_guess,
     )  # fmt: skip
-    writer = EpisodeLogWriter(log_path, meta) if log_path is not None else None
+    writer = EpisodeLogWriter(log_path, meta, sink=sink) if log_path is not None else None
     manager.log = writer
+    if scene is not None and writer is not None:
+        scene.start(writer)
+        manager.on_tick = _both(scene.on_tick, on_tick)
     try:
         result = await manager.run()
     finally:
@@ -77,6 +88,17 @@ async def run_dive(
             writer.set_results(summarise(manager.result, metrics))
             writer.close()
     return result
+
+
+def _both(first: Callable[[TickInfo], None], then: Callable[[TickInfo], None] | None) -> Callable[[TickInfo], None]:
+    if then is None:
+        return first
+
+    def both(tick: TickInfo) -> None:
+        first(tick)
+        then(tick)
+
+    return both
 
 
 def summarise(result: EpisodeResult, metrics: Metrics | None = None) -> dict[str, Any]:

@@ -20,6 +20,8 @@ import hil
 from firmware_iface.messages import TELEMETRY_FIELDS, ActuatorCommand, Telemetry, VehicleStatus
 from hil.logs import _codec
 from hil.logs.errors import LogClosed, LogError, LogValueError
+from hil.logs.scene_schemas import ALL_TOPICS, LOG_LAYOUT_VERSION
+from hil.logs.sink import MessageSink
 from hil.logs.schemas import (
     COMMAND_APPLIED,
     COMMAND_REQUESTED,
@@ -37,7 +39,6 @@ from hil.logs.schemas import (
     SCHEMA_ENCODING,
     TELEMETRY_FILTERED,
     TELEMETRY_RAW,
-    TOPICS,
     VEHICLE_STATUS,
     LogLevel,
     Topic,
@@ -103,6 +104,7 @@ class EpisodeLogWriter:
             absent. Written at once, so a killed dive keeps it.
         chunk_size: uncompressed chunk size, bytes.
         max_chunk_span_s: close a chunk once it spans this much episode time, s (None: never).
+        sink: also hands every message to this sink (a live viewer), as written.
 
     Raises:
         LogValueError: ``chunk_size`` is not positive or ``max_chunk_span_s`` is negative.
@@ -116,6 +118,7 @@ class EpisodeLogWriter:
         *,
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         max_chunk_span_s: float | None = DEFAULT_MAX_CHUNK_SPAN_S,
+        sink: MessageSink | None = None,
     ) -> None:
         self.path = pathlib.Path(path)
         if chunk_size <= 0:
@@ -141,15 +144,17 @@ class EpisodeLogWriter:
         self._channels: dict[str, int] = {}
         self._results: dict[str, Any] = {}
         self._closed = False
+        self._sink = sink
         self.message_count = 0
         try:
             # The chunk policy is ours (size and time span), so mcap's own size limit is out of reach.
             self._writer = Writer(self._file, chunk_size=1 << 62, compression=CompressionType.ZSTD)
             self._writer.start(profile="", library=LIBRARY)
             # Metadata records are written at once, outside chunks: a killed dive keeps them.
-            self._writer.add_metadata(METADATA_FORMAT, {"format_version": LOG_FORMAT_VERSION, "library": LIBRARY})
+            self._writer.add_metadata(METADATA_FORMAT, {"format_version": LOG_FORMAT_VERSION,
+                                                         "layout_version": LOG_LAYOUT_VERSION, "library": LIBRARY})
             self._writer.add_metadata(METADATA_EPISODE, encoded_meta)
-            for topic in TOPICS:
+            for topic in ALL_TOPICS:
                 self._register(topic)
         except OSError as exc:
             self._file.close()
@@ -294,10 +299,22 @@ class EpisodeLogWriter:
             },
         })
 
+    def publish(self, topic: Topic, t_s: float, payload: Mapping[str, Any]) -> None:
+        """A message on any registered topic (the scene topics of :mod:`hil.logs.scene_schemas`).
+
+        Raises:
+            LogValueError: ``topic`` is not one of the log's topics.
+        """
+        if topic.name not in self._channels:
+            raise LogValueError(f"{topic.name} is not a topic of the episode log")
+        self._write(topic, t_s, payload)
+
     # ----- internals ---------------------------------------------------------------------------
     def _register(self, topic: Topic) -> None:
         schema_id = self._writer.register_schema(topic.schema_name, SCHEMA_ENCODING, topic.schema_bytes())
         self._channels[topic.name] = self._writer.register_channel(topic.name, MESSAGE_ENCODING, schema_id)
+        if self._sink is not None:
+            self._sink.add_topic(topic)
         # Schemas and channels go into the first chunk; count them towards its size.
         self._chunk_bytes += len(topic.schema_bytes()) + len(topic.name) + 64
 
@@ -319,6 +336,8 @@ class EpisodeLogWriter:
         data = _codec.dumps(payload)
         self._writer.add_message(self._channels[topic.name], ns, data, ns, self.message_count)
         self.message_count += 1
+        if self._sink is not None:
+            self._sink.publish(topic.name, ns, data)
         self._chunk_bytes += len(data) + _MESSAGE_OVERHEAD
         if self._chunk_start_ns is None:
             self._chunk_start_ns = ns

@@ -33,6 +33,20 @@ def _check_consistency(sc: Scenario) -> None:
     sc.task.check(sc)
 
 
+def _read_origin(head: Section) -> tuple[float, float] | None:
+    """The optional geodetic origin of the NED frame (``origin_lat_deg``, ``origin_lon_deg``), deg."""
+    lat, lon = head.num("origin_lat_deg", None), head.num("origin_lon_deg", None)
+    if lat is None and lon is None:
+        return None
+    if lat is None or lon is None:
+        raise head.fail("origin_lat_deg" if lat is None else "origin_lon_deg", "give both origin_lat_deg and origin_lon_deg")
+    if not -89.0 <= lat <= 89.0:
+        raise head.fail("origin_lat_deg", f"must be within -89..89, got {lat}")
+    if not -180.0 <= lon <= 180.0:
+        raise head.fail("origin_lon_deg", f"must be within -180..180, got {lon}")
+    return lat, lon
+
+
 def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario:
     """Validate parsed TOML ``data`` into a :class:`Scenario` (``source`` names it in errors).
 
@@ -45,6 +59,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     task = task_kind(head.text("kind", choices=kind_names()))
     name, description = head.text("name"), head.text("description", "")
     rate, noise = head.num("control_rate_hz", positive=True), head.num("noise_variance", lo=0.0)
+    origin = _read_origin(head)
     head.close()
     start = _read_start(top.sub("start"))  # type: ignore[arg-type]
     course = task.read_course(top)
@@ -61,7 +76,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     paper = _read_paper(top.sub("paper", required=False))
     top.close()
     sc = Scenario(name, task, description, source, rate, noise, start, training, envelope, policy,
-                  controller, course, paper)  # fmt: skip
+                  controller, course, paper, origin)  # fmt: skip
     _check_consistency(sc)
     return sc
 

@@ -140,6 +140,8 @@ class Scenario:
     controller: ControllerSpec
     course: Any
     paper: PaperResults = field(default_factory=PaperResults)
+    origin_deg: tuple[float, float] | None = None
+    """Geodetic (lat, lon) of the NED origin, deg (``[scenario] origin_lat_deg/origin_lon_deg``)."""
 
     @property
     def kind(self) -> str:

@@ -12,6 +12,7 @@ from mcap.reader import make_reader
 
 from hil.logs import TOPICS, LogLevel
 from hil.logs._codec import euler_to_quaternion, quaternion_to_euler
+from hil.logs.scene_schemas import ALL_TOPICS
 
 from .synth import write_episode
 
@@ -33,7 +34,7 @@ def test_foxglove_topics_use_foxglove_names(channels_and_messages) -> None:
     assert by_topic["/events"].name == "foxglove.Log"
     assert all(s.encoding == "jsonschema" for s in by_topic.values())
     assert all(c.message_encoding == "json" for c in summary.channels.values())
-    assert set(by_topic) == {t.name for t in TOPICS}
+    assert set(by_topic) == {t.name for t in ALL_TOPICS}  # layout 1.0's topics and the scene's (1.1)
     assert all(name.startswith(("foxglove.", "mullaya.")) for name in (s.name for s in by_topic.values()))
 
 
