@@ -19,6 +19,7 @@ from hil.control.constant import ConstantController
 from hil.episode.session import run_dive
 from hil.episode.states import EpisodeResult, Outcome, PreflightError
 from hil.errors import ExitCode
+from hil.foxglove.address import GeoOrigin, ServerAddress
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
 from hil.scenario import Scenario, load_scenario
@@ -94,7 +95,7 @@ def dive_command(
     url: str, scenario_name: str | None, controller_kind: str, command: str | None, policy_file: Path | None,
     envelope_file: Path | None, log_dir: Path, duration: float | None, rate: float | None, seed: int,
     noise: float | None, faults: tuple[str, ...], realtime: bool, navigation: str,
-    foxglove: str | None = None, origin: str | None = None,
+    foxglove: ServerAddress | None = None, origin: GeoOrigin | None = None,
 ) -> None:
     """Run one dive (episode) and log it. The envelope is validated before anything is armed."""
     scenario = load_scenario(scenario_name) if scenario_name else None

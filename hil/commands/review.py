@@ -26,8 +26,10 @@ def default_out_dir(log_path: pathlib.Path) -> pathlib.Path:
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=pathlib.Path), default=None,
               help="Also export the telemetry (raw, with the filtered state held) to this CSV file.")
 @click.option("--no-plots", is_flag=True, help="Print the summary only.")
+@click.option("--foxglove-layout", "layout_path", type=click.Path(dir_okay=False, path_type=pathlib.Path), default=None,
+              help="Also write the Foxglove layout for this log (its panels with data) to this JSON file.")
 def review_command(log_path: pathlib.Path, out_dir: pathlib.Path | None, csv_path: pathlib.Path | None,
-                   no_plots: bool) -> None:
+                   no_plots: bool, layout_path: pathlib.Path | None = None) -> None:
     """Summarise an episode log and plot it (path, depth, attitude, commands, errors).
 
     A log whose writer was killed is recovered in memory (the file is left as it is).
@@ -44,3 +46,7 @@ def review_command(log_path: pathlib.Path, out_dir: pathlib.Path | None, csv_pat
     if csv_path is not None:
         header = write_csv(log, csv_path)
         console.print(f"csv: {len(log.telemetry_raw['t_s'])} rows x {len(header)} columns -> {csv_path}")
+    if layout_path is not None:
+        from hil.foxglove.layout import topics_with_messages, write_layout
+
+        console.print(f"foxglove layout: {write_layout(layout_path, topics_with_messages(log_path))}")

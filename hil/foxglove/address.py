@@ -77,4 +77,7 @@ def parse_origin(text: str) -> GeoOrigin:
         lat, lon = (float(v) for v in text.split(","))
     except ValueError:
         raise FoxgloveConfigError(f"--origin {text!r}: expected LAT,LON in degrees, e.g. -42.88,147.33") from None
-    return GeoOrigin(lat, lon)
+    try:
+        return GeoOrigin(lat, lon)
+    except FoxgloveConfigError as exc:
+        raise FoxgloveConfigError(f"--origin {text!r}: {exc}") from None
