@@ -1,12 +1,14 @@
-"""Episode loop jitter at 10 Hz over MAVLink on loopback, and the CPU cost of logging (prints figures).
+"""Episode loop jitter at 10 Hz over MAVLink on loopback, and the CPU cost of logging and of the live
+Foxglove view (prints figures).
 
 Starts the SIL plant as a vehicle in its own process (``hil sil --mavlink udpin:...``), connects the
-episode manager over ``mavlink:udpout:...`` and flies a real-time dive with a constant command,
-once with the MCAP log and once without. Run:
+episode manager over ``mavlink:udpout:...`` and flies a real-time dive with a constant command:
+with the MCAP log and the live Foxglove server with one subscriber (a separate process subscribed to
+every topic), with the MCAP log only, and without a log. Run:
 
     python benchmarks/bench_episode.py [--seconds 30]
 
-Target (issue 4): p99 jitter under 2 ms.
+Targets (issues 4 and 22): p99 jitter under 2 ms, with and without the live server.
 """
 
 from __future__ import annotations
@@ -25,7 +27,11 @@ from firmware_iface.messages import ActuatorCommand
 from firmware_iface.registry import open_link
 from hil.control.constant import ConstantController
 from hil.episode.session import run_dive
+from hil.foxglove.address import ServerAddress
+from hil.foxglove.dive_scene import DiveScene
 from hil.safety.config import load_envelope
+
+SUBSCRIBER = Path(__file__).with_name("foxglove_subscriber.py")
 
 
 def free_udp_port() -> int:
@@ -35,14 +41,15 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-async def one_dive(port: int, seconds: float, log_path: Path | None) -> tuple[dict, float, float]:
-    """Fly one real-time dive; returns (results, process CPU s, wall s)."""
+async def one_dive(port: int, seconds: float, log_path: Path | None, sink=None) -> tuple[dict, float, float]:
+    """Fly one real-time dive (with the scene topics when logged); returns (results, process CPU s, wall s)."""
     link = open_link(f"mavlink:udpout:127.0.0.1:{port}")
     env = load_envelope().with_limits(max_duration_s=seconds + 30)
     cpu0, wall0 = time.process_time(), time.perf_counter()
     try:
         result = await run_dive(link, ConstantController(ActuatorCommand(1200.0, 0.0, 0.0)), env, rate_hz=10.0,
-                                duration_s=seconds, log_path=log_path, metadata={"benchmark": "jitter"})
+                                duration_s=seconds, log_path=log_path, metadata={"benchmark": "jitter"},
+                                scene=DiveScene(env) if log_path is not None else None, sink=sink)
     finally:
         await link.close()
     return ({"outcome": result.outcome.value, "reason": result.reason, "ticks": result.ticks,
@@ -60,18 +67,29 @@ def main() -> None:
     if args.fifo:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))
     rows = []
+    notes = []
     with tempfile.TemporaryDirectory() as tmp:
-        for label, log in (("with MCAP log", Path(tmp) / "dive.mcap"), ("without log", None)):
+        for label, log, live in (("log + live view", Path(tmp) / "live.mcap", True),
+                                 ("with MCAP log", Path(tmp) / "dive.mcap", False), ("without log", None, False)):
             port = free_udp_port()
             vehicle = subprocess.Popen([sys.executable, "-m", "hil.cli", "sil", "--mavlink", f"udpin:127.0.0.1:{port}",
                                         "--depth", "3", "--duration", str(args.seconds + 40)],
                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            server = viewer = None
             try:
+                if live:
+                    server, viewer = start_live_view()
                 time.sleep(3.0)  # the vehicle process imports and binds its port
-                res, cpu, wall = asyncio.run(one_dive(port, args.seconds, log))
+                res, cpu, wall = asyncio.run(one_dive(port, args.seconds, log, server))
             finally:
                 vehicle.terminate()
                 vehicle.wait(10)
+                if server is not None:
+                    server.close()
+                    out, _ = viewer.communicate(timeout=30)
+                    s = server.stats
+                    notes.append(f"live view: {s.published} messages sent, {s.dropped} dropped, {s.errors} failed; "
+                                 f"the subscriber {out.strip().splitlines()[-1]}")
             rows.append((label, res, cpu, wall))
     sched = f"SCHED_FIFO {args.fifo}" if args.fifo else "default scheduler"
     print(f"episode loop at 10 Hz over MAVLink (udpout -> udpin on 127.0.0.1), {args.seconds:g} s real-time dives, "
@@ -80,11 +98,31 @@ def main() -> None:
     for label, res, cpu, wall in rows:
         print(f"{label:>15} {res['ticks']:>6} {res['late']:>5} {1e3 * res['p50']:>8.3f} {1e3 * res['p99']:>8.3f} "
               f"{cpu:>7.2f} {100 * cpu / wall:>5.1f}%  {res['outcome']}: {res['reason']}")
-    (_, r_log, cpu_log, _), (_, r_no, cpu_no, _) = rows
+    (_, r_live, cpu_live, _), (_, r_log, cpu_log, _), (_, r_no, cpu_no, _) = rows
     per_tick = (cpu_log - cpu_no) / max(r_log["ticks"], 1)
     print(f"CPU cost of logging: {1e6 * per_tick:.0f} us per tick ({100 * per_tick / 0.1:.2f} % of the 100 ms period); "
           f"operator process CPU with/without log: {cpu_log / max(cpu_no, 1e-9):.2f}x")
+    live_tick = (cpu_live - cpu_log) / max(r_live["ticks"], 1)
+    print(f"CPU cost of the live view: {1e6 * live_tick:.0f} us per tick")
+    for note in notes:
+        print(note)
     print("target: p99 jitter < 2 ms")
+
+
+def start_live_view():
+    """A live server on a free loopback port and one subscriber process, once it has subscribed."""
+    from hil.foxglove.live import LiveServer
+    from hil.logs.scene_schemas import ALL_TOPICS
+
+    server = LiveServer(ServerAddress("127.0.0.1", 0))
+    for topic in ALL_TOPICS:  # advertised before the dive, so the subscriber has them all from the start
+        server.add_topic(topic)
+    viewer = subprocess.Popen([sys.executable, str(SUBSCRIBER), server.url], stdout=subprocess.PIPE, text=True)
+    line = viewer.stdout.readline()  # blocks until the subscriber subscribed (or died)
+    if not line.startswith("subscribed"):
+        server.close()
+        raise RuntimeError(f"the subscriber did not subscribe: {line!r}")
+    return server, viewer
 
 
 if __name__ == "__main__":
