@@ -229,3 +229,43 @@ def test_live_server_drops_and_counts_when_its_queue_is_full() -> None:
         assert server.stats.dropped == 98  # two fit in the queue, the rest are dropped and counted
         release.set()
     assert server.stats.published == 3
+
+
+class _Sink:
+    def __init__(self) -> None:
+        self.topics: list[str] = []
+        self.messages: list[tuple[str, int, bytes]] = []
+
+    def add_topic(self, topic) -> None:
+        self.topics.append(topic.name)
+
+    def publish(self, topic, log_time_ns, data) -> None:
+        self.messages.append((topic, log_time_ns, data))
+
+
+def test_a_campaign_dive_fans_out_to_the_sink_with_its_phase_course(tmp_path) -> None:
+    import asyncio
+
+    from firmware_iface.messages import ActuatorCommand
+    from hil.commands.campaign import SilFlyer
+    from hil.control.constant import ConstantController
+
+    sc = load_scenario("waypoint")
+    env = tightened_by(load_envelope(), sc.envelope)
+    flyer = SilFlyer("sil:", sc, env)
+    flyer.sink, flyer.origin = _Sink(), GeoOrigin(-42.88, 147.33)
+    log = tmp_path / "train.mcap"
+    asyncio.run(flyer.fly(ConstantController(ActuatorCommand(1500.0, 0.0, 0.0)), duration_s=2.0, log_path=log,
+                          seed=0, metadata={"scenario": "waypoint", "phase": "train"}))
+    sink = flyer.sink
+    assert set(sink.topics) == {t.name for t in ALL_TOPICS}
+    from mcap.reader import make_reader
+
+    with log.open("rb") as f:
+        logged = [(c.topic, m.log_time, m.data) for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
+    assert sink.messages == logged  # the same bytes, topics and times as the log, in the order written
+    (scene,) = [json.loads(d) for t, _, d in sink.messages if t == "/scene"]
+    targets = next(e for e in scene["entities"] if e["id"] == "course/targets")
+    centres = {tuple(s["pose"]["position"].values()) for s in targets["spheres"]}
+    assert centres == {tuple(p) for p in sc.targets("train")}  # the training course, not the test one
+    assert any(t == "/location" for t, _, _ in sink.messages)

@@ -16,6 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 pytest.importorskip("foxglove")
+pytest.importorskip("websockets")
 from .ws_client import ConnectionClosed, FoxgloveClient  # noqa: E402
 
 _DEADLINE_S = 120.0
