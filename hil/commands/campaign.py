@@ -21,7 +21,7 @@ from rich.table import Table
 
 from firmware_iface.link import Link
 from hil.commands.compose import make_link
-from hil.commands.foxglove_options import foxglove_options, live_view, make_scene, resolve_origin
+from hil.commands.foxglove_options import flyer_dive_options, foxglove_options, foxglove_view
 from hil.commands.recipe_options import recipe_options, recipe_overrides
 from hil.commands.signals import run_stoppable
 from hil.commands.tables import WIDE, console_is_terminal
@@ -29,13 +29,11 @@ from hil.control.base import Controller
 from hil.episode.session import run_dive
 from hil.episode.states import EpisodeResult
 from hil.errors import HilError
-from hil.foxglove.address import GeoOrigin, ServerAddress
 from hil.learning.campaign import Campaign, CampaignHooks
 from hil.learning.plots import write_campaign_plots
 from hil.learning.runstate import RunState, dumps
 from hil.learning.settings import CampaignSettings
 from hil.learning.spec import learning_spec
-from hil.logs.sink import MessageSink
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
 from hil.scenario import Scenario, load_scenario
@@ -53,16 +51,9 @@ class SilFlyer:
     """Each dive on a fresh embedded SIL plant, its start state drawn from the dive's seed."""
 
     field = False
-    sink: MessageSink | None = None  # the live Foxglove server of --foxglove
-    origin: GeoOrigin | None = None  # the geodetic origin of the dives' scene
 
     def __init__(self, url: str, scenario: Scenario, envelope: EnvelopeConfig) -> None:
         self.url, self.scenario, self.envelope = url, scenario, envelope
-
-    def _foxglove(self, metadata: dict[str, Any], duration_s: float) -> dict[str, Any]:
-        """run_dive's scene and sink for one dive of this campaign."""
-        scene = make_scene(self.envelope, self.scenario, self.origin, metadata.get("phase", "test"), duration_s)
-        return {"scene": scene, "sink": self.sink}
 
     async def fly(self, controller: Controller, *, duration_s: float, log_path: Path, seed: int,
                   metadata: dict[str, Any]) -> EpisodeResult:
@@ -72,7 +63,7 @@ class SilFlyer:
             return await run_dive(link, controller, self.envelope, rate_hz=self.scenario.control_rate_hz,
                                   duration_s=duration_s, log_path=log_path, metadata=metadata,
                                   nav_noise=NavNoise.uniform(max(self.scenario.noise_variance, 1e-4)),
-                                  **self._foxglove(metadata, duration_s))
+                                  **flyer_dive_options(self, metadata, duration_s))
         finally:
             await link.close()
 
@@ -96,7 +87,7 @@ class FieldFlyer(SilFlyer):
         return await run_dive(self.link, controller, self.envelope, rate_hz=self.scenario.control_rate_hz,
                               duration_s=duration_s, log_path=log_path, metadata=metadata,
                               nav_noise=NavNoise.uniform(max(self.scenario.noise_variance, 1e-4)),
-                              **self._foxglove(metadata, duration_s))
+                              **flyer_dive_options(self, metadata, duration_s))
 
     async def watch_health(self, stop: asyncio.Event, log_path: Path) -> None:
         """Log heartbeat age, rates and drops once a second while the vehicle sits disarmed."""
@@ -149,6 +140,7 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
 
 
 @click.command("campaign")
+@foxglove_options
 @click.argument("scenario_name", metavar="SCENARIO")
 @click.option("--run-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Run directory (resumed if it holds this campaign). Default: runs/SCENARIO-sSEED.")
@@ -162,9 +154,8 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
 @recipe_options
 @click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
 @click.option("--yes", is_flag=True, help="Do not ask before each dive (SIL, CI).")
-@foxglove_options
 def campaign_command(scenario_name: str, run_dir: Path | None, url: str, envelope_file: Path | None,
-                     foxglove: ServerAddress | None = None, origin: GeoOrigin | None = None, **options: Any) -> None:
+                     **options: Any) -> None:
     """Learn SCENARIO's controller with PILCO: explore, then train and dive, side by side with PID.
 
     The learning recipe is the scenario file's [training] section; each recipe option overrides one key.
@@ -182,7 +173,6 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, envelop
     run_dir = run_dir or Path("runs") / f"{scenario.name}-s{settings.seed}"
     state = RunState.open(run_dir, settings)
     flyer = SilFlyer(url, scenario, envelope) if settings.embedded else FieldFlyer(url, scenario, envelope)
-    flyer.origin = resolve_origin(origin, scenario)
     console = Console(width=None if console_is_terminal() else WIDE)
     campaign = Campaign(state, spec, flyer, CampaignHooks())
     progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
@@ -204,10 +194,11 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, envelop
         finally:
             progress.start()
 
+    foxglove_view().attach(campaign.flyer)  # the dives' scene and origin, and --foxglove's live server
     campaign.hooks = CampaignHooks(on_episode=on_episode, on_stage=on_stage, confirm=confirm)
     if state.episodes:
         console.log(f"resuming {run_dir}: {len(state.episodes)} episodes, {len(state.trainings)} trainings done")
-    with live_view(foxglove) as flyer.sink, progress:
+    with progress:
         summary = run_stoppable(campaign.run())
     (run_dir / "summary.json").write_text(dumps(summary))
     plots = write_campaign_plots(run_dir, summary)

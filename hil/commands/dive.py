@@ -11,7 +11,7 @@ from rich.console import Console
 
 from firmware_iface.messages import ActuatorCommand
 from hil.commands.compose import make_link
-from hil.commands.foxglove_options import foxglove_options, live_view, make_scene, resolve_origin
+from hil.commands.foxglove_options import foxglove_options, foxglove_view
 from hil.commands.live import LiveStatus
 from hil.commands.signals import run_stoppable
 from hil.control.base import Controller
@@ -19,7 +19,6 @@ from hil.control.constant import ConstantController
 from hil.episode.session import run_dive
 from hil.episode.states import EpisodeResult, Outcome, PreflightError
 from hil.errors import ExitCode
-from hil.foxglove.address import GeoOrigin, ServerAddress
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
 from hil.scenario import Scenario, load_scenario
@@ -71,6 +70,7 @@ def default_log_path(log_dir: Path, label: str, seed: int) -> Path:
 
 
 @click.command("dive")
+@foxglove_options
 @click.option("--link", "url", default="sil:", show_default=True, help="Link URL: sil:, mavlink:..., can:...")
 @click.option("--scenario", "scenario_name", default=None, help="Scenario name (waypoint, depth, depth3, path) or TOML file.")
 @click.option("--controller", "controller_kind", default="pid", show_default=True,
@@ -90,12 +90,10 @@ def default_log_path(log_dir: Path, label: str, seed: int) -> Path:
 @click.option("--realtime/--virtual-time", default=False, show_default=True, help="Run the SIL plant on the wall clock.")
 @click.option("--navigation", type=click.Choice(["ekf", "raw"]), default="ekf", show_default=True,
               help="What controllers see: the navigation filter, or raw sensor readings (no observer).")
-@foxglove_options
 def dive_command(
     url: str, scenario_name: str | None, controller_kind: str, command: str | None, policy_file: Path | None,
     envelope_file: Path | None, log_dir: Path, duration: float | None, rate: float | None, seed: int,
     noise: float | None, faults: tuple[str, ...], realtime: bool, navigation: str,
-    foxglove: ServerAddress | None = None, origin: GeoOrigin | None = None,
 ) -> None:
     """Run one dive (episode) and log it. The envelope is validated before anything is armed."""
     scenario = load_scenario(scenario_name) if scenario_name else None
@@ -119,14 +117,15 @@ def dive_command(
         "navigation": navigation,
     }
     metrics = scenario.metrics if scenario is not None else None
-    scene = make_scene(envelope, scenario, resolve_origin(origin, scenario), duration_s=duration)
+    view = foxglove_view()
+    scene, sink = view.scene(envelope, scenario, duration_s=duration), view.start()
 
     console = Console(stderr=True)
-    with live_view(foxglove) as server, LiveStatus(console) as live:
+    with LiveStatus(console) as live:
         result = run_stoppable(run_dive(
             link, controller, envelope, rate_hz=rate_hz, duration_s=duration, log_path=log_path,
             metadata=metadata, nav_noise=NavNoise.uniform(max(noise if noise is not None else (scenario.noise_variance if scenario else 0.005), 1e-4)),
-            metrics=metrics, on_tick=live, raw_navigation=navigation == "raw", scene=scene, sink=server,
+            metrics=metrics, on_tick=live, raw_navigation=navigation == "raw", scene=scene, sink=sink,
         ))  # fmt: skip
     if live.last_line:
         click.echo(live.last_line)

@@ -252,12 +252,14 @@ def test_a_campaign_dive_fans_out_to_the_sink_with_its_phase_course(tmp_path) ->
 
     sc = load_scenario("waypoint")
     env = tightened_by(load_envelope(), sc.envelope)
+    from hil.commands.foxglove_options import FoxgloveView
+
     flyer = SilFlyer("sil:", sc, env)
-    flyer.sink, flyer.origin = _Sink(), GeoOrigin(-42.88, 147.33)
+    sink = _Sink()
+    FoxgloveView(origin=GeoOrigin(-42.88, 147.33), sink=sink).attach(flyer)
     log = tmp_path / "train.mcap"
     asyncio.run(flyer.fly(ConstantController(ActuatorCommand(1500.0, 0.0, 0.0)), duration_s=2.0, log_path=log,
                           seed=0, metadata={"scenario": "waypoint", "phase": "train"}))
-    sink = flyer.sink
     assert set(sink.topics) == {t.name for t in ALL_TOPICS}
     from mcap.reader import make_reader
 
