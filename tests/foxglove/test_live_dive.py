@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
+from hil.logs.scene_schemas import ALL_TOPICS
+
 pytest.importorskip("foxglove")
 pytest.importorskip("websockets")
 from .ws_client import ConnectionClosed, FoxgloveClient  # noqa: E402
@@ -57,20 +59,27 @@ def test_live_poses_match_the_log(tmp_path: Path) -> None:
         assert url is not None, "hil dive never said where it serves Foxglove"
         client = FoxgloveClient(url)
         try:
-            client.wait_advertised({"/pose", "/scene"}, deadline_s=30.0)
-            pose_channel = client.channels["/pose"]
-            assert pose_channel["schemaName"] == "foxglove.PoseInFrame"
-            assert pose_channel["encoding"] == "json"
+            client.wait_advertised({t.name for t in ALL_TOPICS}, deadline_s=30.0)
+            for topic in ALL_TOPICS:  # the log's channels and schemas, byte for byte
+                channel = client.channels[topic.name]
+                assert (channel["schemaName"], channel["encoding"]) == (topic.schema_name, "json")
+                assert channel["schema"] == topic.schema_bytes().decode()
             client.subscribe(["/pose"])
+            scenes = []
             while time.monotonic() < end:
                 try:
                     msg = client.receive(timeout_s=1.0)
                 except ConnectionClosed:
                     break  # the dive ended and the server stopped
-                if msg is not None:
+                if msg is None:
+                    if proc.poll() is not None:
+                        break
+                elif msg.topic == "/scene":
+                    scenes.append(msg.payload)
+                else:
                     received.append(msg)
-                elif proc.poll() is not None:
-                    break
+                    if len(received) == 5:
+                        client.subscribe(["/scene"])  # long after the scene was written at t = 0
         finally:
             client.close()
         out, _ = proc.communicate(timeout=max(1.0, end - time.monotonic()))
@@ -79,6 +88,9 @@ def test_live_poses_match_the_log(tmp_path: Path) -> None:
             proc.kill()
             proc.wait()
     assert proc.returncode == 0, out
+    # A late subscriber still gets the course (latched), the depth scenario's targets among it.
+    assert scenes, "the scene was not sent to a client that subscribed mid-dive"
+    assert "course/targets" in {e["id"] for e in scenes[0]["entities"]}
     log_path = Path(re.search(r"log: (\S+\.mcap)", out).group(1))
     logged = _log_poses(log_path)
     assert len(received) >= 10, f"only {len(received)} poses arrived live"
