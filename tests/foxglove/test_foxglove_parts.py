@@ -191,6 +191,11 @@ def test_review_layout_drops_panels_without_data(tmp_path) -> None:
     result = CliRunner().invoke(main, ["dive", "--scenario", "depth", "--duration", "4", "--log-dir", str(tmp_path)])
     assert result.exit_code == 0, result.output
     log = re.search(r"log: (\S+\.mcap)", result.output).group(1)
+    from mcap.reader import make_reader
+
+    with open(log, "rb") as f:
+        (record,) = [m for m in make_reader(f).iter_metadata() if m.name == "mullaya.log"]
+    assert (record.metadata["format_version"], record.metadata["layout_version"]) == ("1", "1.1")
     out = tmp_path / "layout.json"
     result = CliRunner().invoke(main, ["review", log, "--no-plots", "--foxglove-layout", str(out)])
     assert result.exit_code == 0, result.output
