@@ -21,6 +21,7 @@ from rich.table import Table
 
 from firmware_iface.link import Link
 from hil.commands.compose import make_link
+from hil.commands.foxglove_options import flyer_dive_options, foxglove_options, foxglove_view
 from hil.commands.recipe_options import recipe_options, recipe_overrides
 from hil.commands.signals import run_stoppable
 from hil.commands.tables import WIDE, console_is_terminal
@@ -62,7 +63,8 @@ class SilFlyer:
         try:
             return await run_dive(link, controller, self.envelope, rate_hz=self.scenario.control_rate_hz,
                                   duration_s=duration_s, log_path=log_path, metadata=metadata,
-                                  nav_noise=NavNoise.uniform(max(self.scenario.noise_variance, 1e-4)))
+                                  nav_noise=NavNoise.uniform(max(self.scenario.noise_variance, 1e-4)),
+                                  **flyer_dive_options(self, metadata, duration_s))
         finally:
             await link.close()
 
@@ -85,7 +87,8 @@ class FieldFlyer(SilFlyer):
         """One real-time dive over the open link."""
         return await run_dive(self.link, controller, self.envelope, rate_hz=self.scenario.control_rate_hz,
                               duration_s=duration_s, log_path=log_path, metadata=metadata,
-                              nav_noise=NavNoise.uniform(max(self.scenario.noise_variance, 1e-4)))
+                              nav_noise=NavNoise.uniform(max(self.scenario.noise_variance, 1e-4)),
+                              **flyer_dive_options(self, metadata, duration_s))
 
     async def watch_health(self, stop: asyncio.Event, log_path: Path) -> None:
         """Log heartbeat age, rates and drops once a second while the vehicle sits disarmed."""
@@ -165,6 +168,7 @@ def finish_campaign(campaign: Campaign, summary: dict[str, Any]) -> list[Path]:
 
 
 @click.command("campaign")
+@foxglove_options
 @click.argument("scenario_name", metavar="SCENARIO")
 @click.option("--run-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Run directory (resumed if it holds this campaign). Default: runs/SCENARIO-sSEED.")
@@ -216,6 +220,7 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, plant: 
         finally:
             progress.start()
 
+    foxglove_view().attach(campaign.flyer)  # the dives' scene and origin, and --foxglove's live server
     campaign.hooks = CampaignHooks(on_episode=on_episode, on_stage=on_stage, confirm=confirm)
     if campaign.state.episodes:
         console.log(f"resuming {run_dir}: {len(campaign.state.episodes)} episodes, "

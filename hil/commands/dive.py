@@ -11,6 +11,7 @@ from rich.console import Console
 
 from firmware_iface.messages import ActuatorCommand
 from hil.commands.compose import make_link
+from hil.commands.foxglove_options import foxglove_options, foxglove_view
 from hil.commands.live import LiveStatus
 from hil.commands.signals import run_stoppable
 from hil.control.base import Controller
@@ -69,6 +70,7 @@ def default_log_path(log_dir: Path, label: str, seed: int) -> Path:
 
 
 @click.command("dive")
+@foxglove_options
 @click.option("--link", "url", default="sil:", show_default=True, help="Link URL: sil:, mavlink:..., can:...")
 @click.option("--scenario", "scenario_name", default=None, help="Scenario name (waypoint, depth, depth3, path) or TOML file.")
 @click.option("--controller", "controller_kind", default="pid", show_default=True,
@@ -115,13 +117,15 @@ def dive_command(
         "navigation": navigation,
     }
     metrics = scenario.metrics if scenario is not None else None
+    view = foxglove_view()
+    scene, sink = view.scene(envelope, scenario, duration_s=duration), view.start()
 
     console = Console(stderr=True)
     with LiveStatus(console) as live:
         result = run_stoppable(run_dive(
             link, controller, envelope, rate_hz=rate_hz, duration_s=duration, log_path=log_path,
             metadata=metadata, nav_noise=NavNoise.uniform(max(noise if noise is not None else (scenario.noise_variance if scenario else 0.005), 1e-4)),
-            metrics=metrics, on_tick=live, raw_navigation=navigation == "raw",
+            metrics=metrics, on_tick=live, raw_navigation=navigation == "raw", scene=scene, sink=sink,
         ))  # fmt: skip
     if live.last_line:
         click.echo(live.last_line)
