@@ -22,6 +22,7 @@ from rich.table import Table
 from firmware_iface.link import Link
 from hil.commands.compose import make_link
 from hil.commands.foxglove_options import flyer_dive_options, foxglove_options, foxglove_view
+from hil.commands.preflight import PREFLIGHT_MODES, checked_before_arming, print_report
 from hil.commands.recipe_options import recipe_options, recipe_overrides
 from hil.commands.signals import run_stoppable
 from hil.commands.tables import WIDE, console_is_terminal
@@ -51,9 +52,18 @@ class SilFlyer:
     """Each dive on a fresh embedded SIL plant, its start state drawn from the dive's seed."""
 
     field = False
+    preflight = "auto"
+    """``--preflight``: the checklist before the campaign's first dive (``hil.commands.preflight``)."""
 
     def __init__(self, url: str, scenario: Scenario, envelope: EnvelopeConfig, plant: str | None = None) -> None:
         self.url, self.scenario, self.envelope, self.plant = url, scenario, envelope, plant
+        self._checked = False
+
+    async def _before_first_dive(self, link: Link, metadata: dict[str, Any]) -> None:
+        """The preflight (or the record that it was skipped) in the first dive's metadata."""
+        if not self._checked:
+            await checked_before_arming(link, self.preflight, metadata, print_report)
+            self._checked = True
 
     async def fly(self, controller: Controller, *, duration_s: float, log_path: Path, seed: int,
                   metadata: dict[str, Any]) -> EpisodeResult:
@@ -61,6 +71,7 @@ class SilFlyer:
         link = make_link(self.url, scenario=self.scenario, seed=seed,
                          params_file=Path(self.plant) if self.plant else None)
         try:
+            await self._before_first_dive(link, metadata)
             return await run_dive(link, controller, self.envelope, rate_hz=self.scenario.control_rate_hz,
                                   duration_s=duration_s, log_path=log_path, metadata=metadata,
                                   nav_noise=NavNoise.uniform(max(self.scenario.noise_variance, 1e-4)),
@@ -85,6 +96,7 @@ class FieldFlyer(SilFlyer):
     async def fly(self, controller: Controller, *, duration_s: float, log_path: Path, seed: int,
                   metadata: dict[str, Any]) -> EpisodeResult:
         """One real-time dive over the open link."""
+        await self._before_first_dive(self.link, metadata)
         return await run_dive(self.link, controller, self.envelope, rate_hz=self.scenario.control_rate_hz,
                               duration_s=duration_s, log_path=log_path, metadata=metadata,
                               nav_noise=NavNoise.uniform(max(self.scenario.noise_variance, 1e-4)),
@@ -141,9 +153,10 @@ def _setup(scenario_name: str, envelope_file: Path | None) -> tuple[Scenario, En
 
 
 def open_campaign(settings: CampaignSettings, run_dir: Path, envelope_file: Path | None = None,
-                  hooks: CampaignHooks | None = None) -> Campaign:
+                  hooks: CampaignHooks | None = None, preflight: str = "auto") -> Campaign:
     """The campaign of ``settings`` in ``run_dir`` (resumed if the directory holds it): each dive on
-    a fresh embedded plant on ``sil:``, else over one link to the vehicle, kept open.
+    a fresh embedded plant on ``sil:``, else over one link to the vehicle, kept open. ``preflight``:
+    the checklist before the first dive (``hil.commands.preflight.PREFLIGHT_MODES``).
 
     Raises:
         ConfigError, ScenarioError, RunDirError, LinkError: the settings do not fit, or the link.
@@ -157,6 +170,7 @@ def open_campaign(settings: CampaignSettings, run_dir: Path, envelope_file: Path
     state = RunState.open(run_dir, settings)
     flyer = (SilFlyer(settings.link, scenario, envelope, settings.plant) if settings.embedded
              else FieldFlyer(settings.link, scenario, envelope))
+    flyer.preflight = preflight
     return Campaign(state, spec, flyer, hooks or CampaignHooks())
 
 
@@ -183,9 +197,11 @@ def finish_campaign(campaign: Campaign, summary: dict[str, Any]) -> list[Path]:
 @click.option("--plant", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
               help="Plant parameter table TOML for the embedded SIL plant (a vehicle variant; sil: only).")
 @click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@click.option("--preflight", type=click.Choice(PREFLIGHT_MODES), default="auto", show_default=True,
+              help="The preflight checklist before the first dive: auto runs it on a vehicle link; skip is logged.")
 @click.option("--yes", is_flag=True, help="Do not ask before each dive (SIL, CI).")
 def campaign_command(scenario_name: str, run_dir: Path | None, url: str, plant: Path | None,
-                     envelope_file: Path | None, **options: Any) -> None:
+                     envelope_file: Path | None, preflight: str, **options: Any) -> None:
     """Learn SCENARIO's controller with PILCO: explore, then train and dive, side by side with PID.
 
     The learning recipe is the scenario file's [training] section; each recipe option overrides one key.
@@ -200,7 +216,7 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, plant: 
     ).resolved()
     run_dir = run_dir or Path("runs") / f"{settings.scenario}-s{settings.seed}"
     console = Console(width=None if console_is_terminal() else WIDE)
-    campaign = open_campaign(settings, run_dir, envelope_file)
+    campaign = open_campaign(settings, run_dir, envelope_file, preflight=preflight)
     progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                         console=console, transient=True)
     bar = progress.add_task("learning dives", total=settings.episodes, completed=len(campaign.state.episodes))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import math
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from firmware_iface.messages import ActuatorCommand
 from hil.commands.compose import make_link
 from hil.commands.foxglove_options import foxglove_options, foxglove_view
 from hil.commands.live import LiveStatus
+from hil.commands.preflight import PREFLIGHT_MODES, checked_before_arming, print_report
 from hil.commands.signals import run_stoppable
 from hil.control.base import Controller
 from hil.control.constant import ConstantController
@@ -90,10 +92,14 @@ def default_log_path(log_dir: Path, label: str, seed: int) -> Path:
 @click.option("--realtime/--virtual-time", default=False, show_default=True, help="Run the SIL plant on the wall clock.")
 @click.option("--navigation", type=click.Choice(["ekf", "raw"]), default="ekf", show_default=True,
               help="What controllers see: the navigation filter, or raw sensor readings (no observer).")
+@click.option("--preflight", "preflight", type=click.Choice(PREFLIGHT_MODES), default="auto", show_default=True,
+              help="The preflight checklist before arming (hil preflight): auto runs it on a vehicle link, not on "
+                   "sil:; skip is recorded in the dive's log.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object (for scripts).")
 def dive_command(
     url: str, scenario_name: str | None, controller_kind: str, command: str | None, policy_file: Path | None,
     envelope_file: Path | None, log_dir: Path, duration: float | None, rate: float | None, seed: int,
-    noise: float | None, faults: tuple[str, ...], realtime: bool, navigation: str,
+    noise: float | None, faults: tuple[str, ...], realtime: bool, navigation: str, preflight: str, as_json: bool,
 ) -> None:
     """Run one dive (episode) and log it. The envelope is validated before anything is armed."""
     scenario = load_scenario(scenario_name) if scenario_name else None
@@ -121,20 +127,31 @@ def dive_command(
     scene, sink = view.scene(envelope, scenario, duration_s=duration), view.start()
 
     console = Console(stderr=True)
-    with LiveStatus(console) as live:
-        result = run_stoppable(run_dive(
+
+    async def fly() -> EpisodeResult:
+        await checked_before_arming(link, preflight, metadata, None if as_json else print_report)
+        return await run_dive(
             link, controller, envelope, rate_hz=rate_hz, duration_s=duration, log_path=log_path,
             metadata=metadata, nav_noise=NavNoise.uniform(max(noise if noise is not None else (scenario.noise_variance if scenario else 0.005), 1e-4)),
             metrics=metrics, on_tick=live, raw_navigation=navigation == "raw", scene=scene, sink=sink,
-        ))  # fmt: skip
-    if live.last_line:
-        click.echo(live.last_line)
-    click.echo(f"{result.outcome.value}: {result.reason} ({result.ticks} ticks, {result.duration_s:.1f} s, "
-               f"{len(result.events)} envelope events)")
-    if metrics is not None:
-        for key, value in metrics(result).items():
+        )  # fmt: skip
+
+    with LiveStatus(console) as live:
+        result = run_stoppable(fly())
+    task = metrics(result) if metrics is not None else {}
+    if as_json:
+        click.echo(json.dumps({"outcome": result.outcome.value, "reason": result.reason, "ticks": result.ticks,
+                               "duration_s": result.duration_s, "envelope_events": len(result.events),
+                               "metrics": task, "log": str(log_path), "preflight": metadata.get("preflight"),
+                               "exit_code": int(OUTCOME_EXIT[result.outcome])}, default=str))
+    else:
+        if live.last_line:
+            click.echo(live.last_line)
+        click.echo(f"{result.outcome.value}: {result.reason} ({result.ticks} ticks, {result.duration_s:.1f} s, "
+                   f"{len(result.events)} envelope events)")
+        for key, value in task.items():
             click.echo(f"  {key}: {value}")
-    click.echo(f"log: {log_path}")
+        click.echo(f"log: {log_path}")
     _exit_for(result)
 
 

@@ -4,17 +4,43 @@ from __future__ import annotations
 
 import asyncio
 import json
+from collections.abc import Callable
+from typing import Any
 
 import click
 
+from firmware_iface.link import Link
+from firmware_iface.registry import split_url
 from hil.commands.compose import make_link
 from hil.episode.preflight import PreflightReport, require, run_preflight
+
+PREFLIGHT_MODES = ("auto", "always", "skip")
+"""``--preflight`` of a dive or a campaign: the checklist on a vehicle link only (auto), on every link,
+or not at all (recorded in the dive's log)."""
 
 
 def print_report(report: PreflightReport) -> None:
     """One ``PASS``/``FAIL`` line per check, with its figure."""
     for check in report.checks:
         click.echo(f"{'PASS' if check.passed else 'FAIL'}  {check.name:<18} {check.detail}")
+
+
+async def checked_before_arming(link: Link, mode: str, metadata: dict[str, Any],
+                                show: Callable[[PreflightReport], None] | None) -> None:
+    """Run the preflight checklist unless ``mode`` says not to (``auto``: on a vehicle link only), and
+    record what was done in the dive's ``metadata["preflight"]``.
+
+    Raises:
+        PreflightError: a check failed (nothing is armed for the dive).
+    """
+    if mode == "skip" or (mode == "auto" and split_url(link.url)[0] == "sil"):
+        metadata["preflight"] = {"skipped": True, "why": "--preflight skip" if mode == "skip" else "sil: (auto)"}
+        return
+    report = await run_preflight(link)
+    metadata["preflight"] = report.as_dict()
+    if show is not None:
+        show(report)
+    require(report)
 
 
 async def _run(url: str, faults: tuple[str, ...]) -> PreflightReport:

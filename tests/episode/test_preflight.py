@@ -70,3 +70,27 @@ def test_hil_preflight_exits_4_naming_the_failed_check() -> None:
 
 def test_limits_are_a_typed_value() -> None:
     assert PreflightLimits().deadman_s == 0.5 and PreflightLimits(fin_rad=0.05).fin_rad == 0.05
+
+
+def test_a_dive_records_its_preflight_or_that_it_was_skipped(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from hil.logs import read_episode
+
+    for mode, check in (("always", lambda p: p["passed"] is True and len(p["checks"]) == 8),
+                        ("skip", lambda p: p == {"skipped": True, "why": "--preflight skip"}),
+                        ("auto", lambda p: p["skipped"] is True)):  # sil: is no vehicle link
+        out = tmp_path / mode
+        result = CliRunner().invoke(main, ["dive", "--controller", "constant", "--command", "1500,0,0", "--duration",
+                                           "3", "--log-dir", str(out), "--preflight", mode, "--json"])
+        assert result.exit_code == 0, result.output
+        doc = json.loads(result.output.strip().splitlines()[-1])
+        assert check(doc["preflight"]), (mode, doc["preflight"])
+        (log,) = out.glob("*.mcap")
+        assert read_episode(log).metadata["preflight"] == doc["preflight"]
+        assert doc["outcome"] == "timed_out" and doc["exit_code"] == 0 and doc["log"] == str(log)
+
+
+def test_a_dive_whose_preflight_fails_arms_nothing_and_exits_4(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    result = CliRunner().invoke(main, ["dive", "--controller", "constant", "--command", "1500,0,0", "--duration", "3",
+                                       "--log-dir", str(tmp_path), "--preflight", "always", "--fault", "stuck:rudder=0@0"])
+    assert result.exit_code == ExitCode.PREFLIGHT_FAILED, result.output
+    assert "FAIL  actuator.rudder" in result.output and not list(tmp_path.glob("*.mcap"))
