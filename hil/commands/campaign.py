@@ -6,7 +6,7 @@ import asyncio
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 from rich.console import Console
@@ -30,14 +30,15 @@ from hil.control.base import Controller
 from hil.episode.session import run_dive
 from hil.episode.states import EpisodeResult
 from hil.errors import ConfigError, HilError
-from hil.learning.campaign import Campaign, CampaignHooks
-from hil.learning.plots import write_campaign_plots
 from hil.learning.runstate import RunState, dumps
 from hil.learning.settings import CampaignSettings
 from hil.learning.spec import learning_spec
 from hil.navigation.ekf import NavNoise
 from hil.safety.config import EnvelopeConfig, load_envelope, tightened_by
 from hil.scenario import Scenario, load_scenario
+
+if TYPE_CHECKING:  # the learning side (JAX) is imported when a campaign runs, not for --help
+    from hil.learning.campaign import Campaign, CampaignHooks
 
 class TrainingFailed(HilError):
     """``hil train``'s training failed numerically; no policy was written."""
@@ -171,11 +172,15 @@ def open_campaign(settings: CampaignSettings, run_dir: Path, envelope_file: Path
     flyer = (SilFlyer(settings.link, scenario, envelope, settings.plant) if settings.embedded
              else FieldFlyer(settings.link, scenario, envelope))
     flyer.preflight = preflight
+    from hil.learning.campaign import Campaign, CampaignHooks
+
     return Campaign(state, spec, flyer, hooks or CampaignHooks())
 
 
 def finish_campaign(campaign: Campaign, summary: dict[str, Any]) -> list[Path]:
     """Write ``summary.json`` and the campaign's plots into its run directory; the plots' paths."""
+    from hil.learning.plots import write_campaign_plots
+
     root = campaign.state.root
     (root / "summary.json").write_text(dumps(summary))
     return write_campaign_plots(root, summary)
@@ -237,6 +242,8 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, plant: 
             progress.start()
 
     foxglove_view().attach(campaign.flyer)  # the dives' scene and origin, and --foxglove's live server
+    from hil.learning.campaign import CampaignHooks
+
     campaign.hooks = CampaignHooks(on_episode=on_episode, on_stage=on_stage, confirm=confirm)
     if campaign.state.episodes:
         console.log(f"resuming {run_dir}: {len(campaign.state.episodes)} episodes, "
@@ -252,7 +259,8 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, plant: 
 @click.command("train")
 @click.argument("run_dir", type=click.Path(file_okay=False, exists=True, path_type=Path))
 @click.option("--envelope", "envelope_file", type=click.Path(dir_okay=False, path_type=Path), default=None)
-def train_command(run_dir: Path, envelope_file: Path | None) -> None:
+@click.option("--json", "as_json", is_flag=True, help="Print the training's record as one JSON object (for scripts).")
+def train_command(run_dir: Path, envelope_file: Path | None, as_json: bool) -> None:
     """Train the next policy of the campaign in RUN_DIR from its dive logs, and report."""
     state = RunState.open(run_dir)
     settings = state.settings
@@ -263,11 +271,16 @@ def train_command(run_dir: Path, envelope_file: Path | None) -> None:
         async def fly(self, *a: Any, **k: Any) -> EpisodeResult:  # pragma: no cover - training never flies
             raise RuntimeError("hil train does not dive")
 
+    from hil.learning.campaign import Campaign, CampaignHooks
+
     campaign = Campaign(state, spec, _NoFlyer(settings.link, scenario, envelope), CampaignHooks())
     report = run_stoppable(campaign.train_next(), left="the training was dropped, no policy written")
     if report is None:
         raise TrainingFailed(f"{state.trainings[-1]['failed']}; see {run_dir / 'reports'}")
     training = state.trainings[-1]
+    if as_json:
+        click.echo(json.dumps(training))
+        return
     for line in training["episodes_used"]:
         click.echo(f"  {line}")
     click.echo(f"policy {training['iteration']}: {training['policy']} (sha256 {training['policy_hash'][:16]})")

@@ -83,6 +83,10 @@ def test_hil_train_reports_on_a_run(tmp_path: Path) -> None:
     assert "000-random.mcap: 19 transitions" in result.output
     assert "predicted cost" in result.output and "held-out SMSE" in result.output
     assert (run / "reports" / "train-001.json").exists()
+    again = CliRunner().invoke(main, ["train", str(run), "--json"])
+    assert again.exit_code == 0, again.output
+    record = json.loads(again.output.strip().splitlines()[-1])
+    assert record["iteration"] == 2 and record["policy"] == "policies/policy-002.json" and "predicted_cost" in record
 
 
 def test_a_refused_policy_is_replaced_by_the_best_flown_one_perturbed(tmp_path: Path) -> None:

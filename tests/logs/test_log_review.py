@@ -145,3 +145,15 @@ def test_recover_command(tmp_path) -> None:
     result = CliRunner().invoke(main, ["recover", str(tmp_path / "junk.mcap")])
     assert result.exit_code == 1 and "not an MCAP file" in result.output
     assert isinstance(result.exception, SystemExit), "an expected error, not a crash"
+
+
+def test_review_json_and_report_for_scripts(dive, tmp_path) -> None:
+    import json
+
+    result = CliRunner().invoke(main, ["review", str(dive), "--no-plots", "--json", "--report", str(tmp_path / "r.html")])
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.stdout.strip().splitlines()[0])
+    assert doc["metadata"]["scenario"] == "depth_heading_step" and doc["duration_s"] > 0
+    assert any(k.startswith("z ") for k in doc["tracking"]) and all(v["rms"] >= 0 for v in doc["tracking"].values())
+    html = (tmp_path / "r.html").read_text()
+    assert html.startswith("<!DOCTYPE html>") and html.count("<img") >= 8 and "http://" not in html and "https://" not in html
