@@ -40,6 +40,8 @@ def test_campaign_runs_and_resumes(tmp_path: Path) -> None:
     run = tmp_path / "run"
     out = _campaign(scenario, run, 2)
     assert "PILCO" in out and "PID" in out
+    assert "\u2026" not in out, "off a terminal no table cell is cut"
+    assert "policy" in out and "random" in out
     summary = json.loads((run / "summary.json").read_text())
     assert summary["scenario"] == "waypoint" and summary["seed"] == 0
     assert [e["controller"] for e in summary["episodes"]] == ["random", "policy"]
