@@ -94,3 +94,28 @@ def test_a_dive_whose_preflight_fails_arms_nothing_and_exits_4(tmp_path) -> None
                                        "--log-dir", str(tmp_path), "--preflight", "always", "--fault", "stuck:rudder=0@0"])
     assert result.exit_code == ExitCode.PREFLIGHT_FAILED, result.output
     assert "FAIL  actuator.rudder" in result.output and not list(tmp_path.glob("*.mcap"))
+
+
+def _preflight_on(plant_depth: float = 0.0, **link_options):  # type: ignore[no-untyped-def]
+    from firmware_iface.registry import open_link
+    from hil.commands.compose import build_plant
+
+    async def body():  # type: ignore[no-untyped-def]
+        link = open_link("sil:", plant=build_plant(eta=[0.0, 0.0, plant_depth, 0.0, 0.0, 0.0]), **link_options)
+        try:
+            return await run_preflight(link)
+        finally:
+            await link.close()
+
+    return asyncio.run(body())
+
+
+def test_a_vehicle_below_the_surface_fails_the_depth_check_and_is_not_armed() -> None:
+    report = _preflight_on(plant_depth=3.0)
+    assert report.failed == ["depth"] and report.depth_offset_m is None
+    assert "actuator.rudder" not in [c.name for c in report.checks], "no sweep after a failed passive check"
+
+
+def test_a_deadman_slower_than_the_checklist_allows_fails() -> None:
+    report = _preflight_on(deadman_s=3.0)
+    assert report.failed == ["deadman"], report.checks
