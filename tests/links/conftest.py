@@ -10,6 +10,7 @@ import asyncio
 import contextlib
 import itertools
 import math
+import time
 from collections.abc import AsyncIterator, Coroutine
 from dataclasses import dataclass
 from typing import Any
@@ -26,6 +27,15 @@ VEHICLE_SPEED = 2.0
 """Wire vehicles run at twice real time: the plant shows a response within a short test."""
 
 _channels = itertools.count()
+
+
+async def until(predicate: Any, timeout: float) -> None:
+    """Wait until ``predicate()``, at most ``timeout`` s (polling: the vehicle runs on the same loop)."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError("condition not met in time")
+        await asyncio.sleep(0.01)
 
 
 def run(coro: Coroutine[Any, Any, Any], timeout: float = 20.0) -> Any:

@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from firmware_iface.transports import mavlink_profile as profile
 from firmware_iface.transports.mavlink_io import signing_key
 from firmware_iface.transports.mavlink_peers import MAX_PEERS
-from tests.links.conftest import connected, run
+from tests.links.conftest import connected, run, until
 
 KEY = "mullaya shared secret"
 
@@ -48,14 +48,6 @@ def _received(sock: socket.socket) -> int:
         n += 1
 
 
-async def _until(predicate, timeout: float) -> None:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError("condition not met in time")
-        await asyncio.sleep(0.01)
-
-
 async def _operator_sees_more_telemetry(link, n: int = 3) -> None:  # type: ignore[no-untyped-def]
     for _ in range(n):
         await link.next_telemetry(2.0)
@@ -72,7 +64,7 @@ def test_one_byte_or_an_unsigned_message_earns_no_telemetry_from_a_signing_vehic
                 wrong.sendto(_heartbeat(43, key="not the key"), vehicle)
                 signed.sendto(_heartbeat(44, key=KEY), vehicle)
                 await _operator_sees_more_telemetry(h.link)
-                await _until(lambda: _received(signed) > 0, 2.0)  # a key holder is answered
+                await until(lambda: _received(signed) > 0, 2.0)  # a key holder is answered
                 assert (_received(garbage), _received(unsigned), _received(wrong)) == (0, 0, 0)
                 peers = h.vehicle._endpoint.peers  # type: ignore[union-attr]
                 assert signed.getsockname() in peers and len(peers) == 2  # the operator and the key holder
@@ -100,7 +92,7 @@ def test_without_signing_the_peer_set_is_bounded_and_ages_out() -> None:
                 assert _received(garbage) == 0
                 answered = [sock for sock in crowd if _received(sock) > 0]
                 assert 0 < len(answered) < MAX_PEERS  # the operator kept its place
-                await _until(lambda: len(peers) == 1, 5.0)  # the silent ones aged out
+                await until(lambda: len(peers) == 1, 5.0)  # the silent ones aged out
                 await _operator_sees_more_telemetry(h.link)
                 for sock in crowd:
                     _received(sock)

@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from firmware_iface import ActuatorCommand, LinkTimeout
 from firmware_iface.transports import mavlink_profile as profile
 from sim.plant import Plant
-from tests.links.conftest import SpyFirmware, connected, run
+from tests.links.conftest import SpyFirmware, connected, run, until
 
 KEY = "mullaya shared secret"
 
@@ -23,22 +23,13 @@ def _unsigned_command_datagram(cmd: ActuatorCommand) -> bytes:
     return profile.encode_command(cmd).pack(mav)
 
 
-async def _until(predicate, timeout: float) -> None:  # type: ignore[no-untyped-def]
-    """Wait until ``predicate()``, at most ``timeout`` s (polling: the vehicle runs on the same loop)."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError("condition not met in time")
-        await asyncio.sleep(0.01)
-
-
 def test_right_key_is_accepted_and_forged_commands_are_not_applied() -> None:
     async def body() -> None:
         async with connected("mavlink", vehicle_options={"signing_key": KEY}, link_options={"signing_key": KEY}) as h:
             link = h.link
             await link.arm(timeout=3.0)
             await link.send_command(ActuatorCommand(1000.0, 0.0, 0.0))
-            await _until(lambda: h.firmware.handled, 2.0)
+            await until(lambda: h.firmware.handled, 2.0)
             assert [c.propeller_rpm for c in h.firmware.handled] == [pytest.approx(1000.0)]
             assert link.health().dropped == 0
             # The bridge beats under its own system id, never the ground stations' 255.
@@ -48,7 +39,7 @@ def test_right_key_is_accepted_and_forged_commands_are_not_applied() -> None:
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
                 sock.sendto(_unsigned_command_datagram(ActuatorCommand(3000.0, 0.3, 0.3)),
                             ("127.0.0.1", h.vehicle.local_port))  # type: ignore[union-attr]
-            await _until(lambda: h.firmware.rejected_commands > rejected, 2.0)
+            await until(lambda: h.firmware.rejected_commands > rejected, 2.0)
             assert len(h.firmware.handled) == 1
             assert h.firmware.rejected_commands == rejected + 1
             assert link.status is not None and link.status.rejected_commands >= rejected  # reported on the wire
@@ -105,7 +96,7 @@ def test_replayed_or_reordered_commands_are_stale() -> None:
                 for k, datagram in enumerate((newer, older, newer), start=1):
                     sock.sendto(datagram, ("127.0.0.1", h.vehicle.local_port))  # type: ignore[union-attr]
                     # one at a time: each is judged against the one before
-                    await _until(lambda k=k: len(firmware.handled) + firmware.rejected_commands >= k, 2.0)
+                    await until(lambda k=k: len(firmware.handled) + firmware.rejected_commands >= k, 2.0)
             # The replay of `newer` carries the same stamp: not older, so applied again (idempotent).
             assert [c.propeller_rpm for c in firmware.handled] == [pytest.approx(1000.0)] * 2
             assert firmware.rejected_commands == 1
@@ -138,16 +129,16 @@ def test_one_forged_packet_with_a_future_timestamp_locks_nobody_out() -> None:
                             ("127.0.0.1", vehicle.local_port))  # type: ignore[attr-defined]
                 sock.sendto(_forged_heartbeat(profile.VEHICLE_SYSTEM_ID, profile.VEHICLE_COMPONENT_ID, 0, 2.8 * 3600),
                             ("127.0.0.1", link.local_port))  # type: ignore[attr-defined]
-            await _until(lambda: firmware.rejected_commands > rejected and link.health().dropped > 0, 2.0)
+            await until(lambda: firmware.rejected_commands > rejected and link.health().dropped > 0, 2.0)
             # The operator's signed traffic still gets through, both ways, after the forgery.
             await link.send_command(ActuatorCommand(1200.0, 0.0, 0.0))
-            await _until(lambda: [c.propeller_rpm for c in firmware.handled] == [pytest.approx(1200.0)], 2.0)
+            await until(lambda: [c.propeller_rpm for c in firmware.handled] == [pytest.approx(1200.0)], 2.0)
             beats: list[float] = []
             deliver = link._deliver_heartbeat
             link._deliver_heartbeat = lambda: (beats.append(time.monotonic()), deliver())[1]  # type: ignore[method-assign]
             await link.disarm(timeout=3.0)
             await link.arm(timeout=3.0)
-            await _until(lambda: len(beats) >= 2, 4.0)  # the vehicle's signed heartbeats still count
+            await until(lambda: len(beats) >= 2, 4.0)  # the vehicle's signed heartbeats still count
             assert firmware.armed and link.health().connected
 
     run(body())
