@@ -30,11 +30,20 @@ class CommandFailed(HilError, click.ClickException):
         self.exit_code = int(getattr(exc, "exit_code", ExitCode.ERROR))
 
 
+class Interrupted(HilError):
+    """Ctrl-C ended the command (a dive commanded its safe state, disarmed and closed its log first)."""
+
+    exit_code = ExitCode.INTERRUPTED
+
+
 def run_with_one_line_errors(run: Callable[[], T]) -> T:
-    """``run()``; an expected error becomes :class:`CommandFailed` (click prints its one line)."""
+    """``run()``; an expected error becomes :class:`CommandFailed` (click prints its one line), and
+    Ctrl-C exits with :attr:`ExitCode.INTERRUPTED` instead of click's 1."""
     try:
         return run()
     except click.ClickException:
         raise
+    except KeyboardInterrupt as exc:
+        raise CommandFailed(Interrupted("interrupted by Ctrl-C")) from exc
     except EXPECTED_ERRORS as exc:
         raise CommandFailed(exc) from exc

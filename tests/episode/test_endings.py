@@ -133,7 +133,8 @@ def test_stop_signal_on_a_real_time_dive_process(tmp_path: Path, sig: signal.Sig
         assert proc.returncode == 128 + signal.SIGTERM
         assert b"stopped by SIGTERM" in out, out.decode()
     else:
-        assert proc.returncode != 0
+        assert proc.returncode == 130, out.decode()  # ExitCode.INTERRUPTED
+        assert b"interrupted by Ctrl-C" in out, out.decode()
     (path,) = tmp_path.glob("*.mcap")
     log = read_episode(path)
     assert not log.recovered, "closed cleanly, not killed"
