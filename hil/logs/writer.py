@@ -21,7 +21,6 @@ from firmware_iface.messages import TELEMETRY_FIELDS, ActuatorCommand, Telemetry
 from hil.logs import _codec
 from hil.logs.errors import LogClosed, LogError, LogValueError
 from hil.logs.scene_schemas import ALL_TOPICS, LOG_LAYOUT_VERSION
-from hil.logs.sink import MessageSink
 from hil.logs.schemas import (
     COMMAND_APPLIED,
     COMMAND_REQUESTED,
@@ -43,6 +42,7 @@ from hil.logs.schemas import (
     LogLevel,
     Topic,
 )
+from hil.logs.sink import MessageSink
 
 DEFAULT_CHUNK_SIZE = 64 * 1024
 """Uncompressed chunk size, bytes: the most a kill can lose (about 3 s of a 10 Hz dive)."""
