@@ -24,7 +24,6 @@ from firmware_iface.messages import TELEMETRY_FIELDS, ActuatorCommand, Telemetry
 from hil.logs import _codec
 from hil.logs.errors import LogClosed, LogError, LogValueError
 from hil.logs.scene_schemas import ALL_TOPICS, LOG_LAYOUT_VERSION
-from hil.logs.sink import MessageSink
 from hil.logs.schemas import (
     COMMAND_APPLIED,
     COMMAND_REQUESTED,
@@ -46,6 +45,7 @@ from hil.logs.schemas import (
     LogLevel,
     Topic,
 )
+from hil.logs.sink import MessageSink
 
 DEFAULT_CHUNK_SIZE = 64 * 1024
 """Uncompressed chunk size, bytes: a bound on a chunk of a busy log (a 10 Hz dive's chunks end on
