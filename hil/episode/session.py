@@ -8,7 +8,7 @@ import json
 import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from firmware_iface.link import Link
 from hil.control.base import Controller
@@ -21,8 +21,19 @@ from hil.navigation.raw import RawNavigator
 from hil.safety.config import EnvelopeConfig
 from hil.safety.envelope import SafetyEnvelope
 
-if TYPE_CHECKING:
-    from hil.foxglove.dive_scene import DiveScene
+
+
+class Scene(Protocol):
+    """Something the dive's log carries beside the episode (``hil.foxglove.dive_scene.DiveScene``):
+    written at the start, then fed every tick."""
+
+    def start(self, log: EpisodeLogWriter) -> None:
+        """Write what is known before the first tick (channels, static messages)."""
+        ...
+
+    def on_tick(self, tick: TickInfo) -> None:
+        """One control tick's messages."""
+        ...
 
 Metrics = Callable[[EpisodeResult], Mapping[str, Any]]
 
@@ -46,7 +57,7 @@ async def run_dive(
     on_tick: Callable[[TickInfo], None] | None = None,
     position_guess: tuple[float, float] = (0.0, 0.0),
     raw_navigation: bool = False,
-    scene: DiveScene | None = None,
+    scene: Scene | None = None,
     sink: MessageSink | None = None,
 ) -> EpisodeResult:
     """Run one episode and log it to ``log_path`` (MCAP), with results in the log's metadata.
