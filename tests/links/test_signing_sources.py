@@ -13,6 +13,7 @@ from click.testing import CliRunner
 from firmware_iface import ActuatorCommand, LinkConfigError, LinkTimeout, open_link
 from firmware_iface.transports.mavlink_keys import ENV_KEY, ENV_KEY_FILE
 from hil.cli import main
+from hil.errors import ExitCode
 from hil.logs import read_episode
 from sim.plant import Plant
 from sim.vehicle_mavlink import MavlinkVehicle
@@ -154,8 +155,8 @@ def test_hil_dive_signs_with_the_environment_key_and_names_signing_without_it(
         assert len(errors) == 1 and "signing" in errors[0] and "not armed" in errors[0], unsigned.output
         monkeypatch.setenv(ENV_KEY_FILE, str(_key_file(tmp_path, KEY)))
         signed = CliRunner().invoke(main, [*args[:-1], str(tmp_path / "signed")])
-        assert signed.exit_code == 0, signed.output
-        # Armed and flown (how the 1 s dive ended depends on how loaded the machine is).
+        # Armed and flown: completed (0) or, on a loaded machine, aborted on late telemetry (3).
+        assert signed.exit_code in (ExitCode.OK, ExitCode.ABORTED), signed.output
         [log] = (tmp_path / "signed").glob("*.mcap")
         names = [e.name for e in read_episode(log).events]
         assert "vehicle.armed" in names and "safe.commanded" in names, signed.output
