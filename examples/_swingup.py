@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -53,34 +55,88 @@ class RK4Env:
         return self._observe()
 
 
-def main(doc: str, make_env: Callable[[int], RK4Env], make_config: Callable[[int, int], PilcoConfig],
-         tip_distance: Callable[[np.ndarray], np.ndarray], success: Callable[[np.ndarray], bool], *,
-         horizon: int, dt: float, trials: int = 15, maxiter: int = 150) -> None:
-    """Parse ``--trials --seed --maxiter``, run PILCO and print one line per trial until success."""
+@dataclass(frozen=True)
+class SwingUp:
+    """One swing-up problem: its environment, its PILCO settings and its success test.
+
+    ``make_env(seed, init_std)``, ``make_config(seed, maxiter, init_std)``; ``tip_distance(states)``
+    in m. Success: the tip stays within ``tolerance`` m of upright over the last ``hold`` steps.
+    """
+
+    name: str
+    make_env: Callable[[int, float], RK4Env]
+    make_config: Callable[[int, int, float], PilcoConfig]
+    tip_distance: Callable[[np.ndarray], np.ndarray]
+    horizon: int
+    dt: float
+    tolerance: float = 0.2
+    hold: int = 10
+
+    def success(self, states: np.ndarray) -> bool:
+        """The tip within ``tolerance`` of upright over the last ``hold`` steps."""
+        return bool(np.all(self.tip_distance(states[-self.hold:]) < self.tolerance))
+
+
+def solve(problem: SwingUp, seed: int, *, trials: int = 15, maxiter: int = 150, init_std: float = 0.1,
+          report: Callable[[TrialRecord, float], None] | None = None) -> dict[str, Any]:
+    """Run PILCO (one random episode, then up to ``trials``) until an episode succeeds.
+
+    Returns:
+        solved, trials (PILCO episodes run), experience_s (random episode included), wall_s,
+        final tip distance of the last episode, and the learner's numerics counts.
+    """
+    t0 = time.perf_counter()
+
+    def callback(rec: TrialRecord) -> None:
+        if report is not None:
+            report(rec, time.perf_counter() - t0)
+
+    learner = run_pilco(problem.make_env(seed, init_std), problem.make_config(seed, maxiter, init_std), trials,
+                        success=problem.success, callback=callback)
+    last = learner.history[-1]
+    ok = last.states is not None and problem.success(last.states)
+    return {
+        "solved": ok,
+        "trials": len(learner.history),
+        "experience_s": (len(learner.history) + 1) * problem.horizon * problem.dt,
+        "wall_s": time.perf_counter() - t0,
+        "final_tip_m": float(problem.tip_distance(last.states)[-1]) if last.states is not None else float("nan"),
+        "numerics": dict(learner.numerics),
+    }
+
+
+def main(doc: str, problems: dict[str, SwingUp], *, trials: int = 15, maxiter: int = 150) -> int:
+    """Parse ``--trials --seed --maxiter --init-std --variant``, run PILCO, print one line per trial.
+
+    Returns:
+        The exit code: 0 if an episode succeeded, 1 if not.
+    """
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--trials", type=int, default=trials)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--maxiter", type=int, default=maxiter)
+    ap.add_argument("--init-std", type=float, default=0.1, help="std of the start distribution (each state)")
+    ap.add_argument("--variant", choices=sorted(problems), default=next(iter(problems)),
+                    help="physical constants (see the module's VARIANTS)")
     args = ap.parse_args()
-    t0 = time.perf_counter()
+    problem = problems[args.variant]
 
-    def report(rec: TrialRecord) -> None:
+    def report(rec: TrialRecord, elapsed: float) -> None:
         assert rec.states is not None
-        d = tip_distance(rec.states)
+        d = problem.tip_distance(rec.states)
         print(
             f"trial {rec.trial:2d}: data {rec.n_points:4d} ({rec.model_kind}), fit {rec.fit_seconds:5.1f} s, "
-            f"opt {rec.opt.seconds:5.1f} s ({rec.opt.n_evals} evals), predicted cost {rec.opt.value:6.2f}, "
-            f"actual {rec.episode_cost:6.2f}, final tip distance {d[-1]:.3f} m, "
-            f"{'SUCCESS' if success(rec.states) else 'not yet'}  [{time.perf_counter() - t0:.0f} s]",
+            f"opt {rec.opt.seconds:5.1f} s ({rec.opt.n_evals} evals, stages {rec.opt.stages}, start "
+            f"{rec.opt.restart}), predicted cost {rec.opt.value:6.2f}, actual {rec.episode_cost:6.2f}, "
+            f"final tip distance {d[-1]:.3f} m, {'SUCCESS' if problem.success(rec.states) else 'not yet'}  "
+            f"[{elapsed:.0f} s]",
             flush=True,
         )
 
-    learner = run_pilco(make_env(args.seed), make_config(args.seed, args.maxiter), args.trials, success=success,
-                        callback=report)
-    last = learner.history[-1]
-    ok = last.states is not None and success(last.states)
-    experience = (len(learner.history) + 1) * horizon * dt
+    out = solve(problem, args.seed, trials=args.trials, maxiter=args.maxiter, init_std=args.init_std, report=report)
     print(
-        f"{'solved' if ok else 'NOT solved'} after {len(learner.history)} trials "
-        f"({experience:.0f} s of experience incl. the random episode), {time.perf_counter() - t0:.0f} s wall"
+        f"{'solved' if out['solved'] else 'NOT solved'} after {out['trials']} trials "
+        f"({out['experience_s']:.0f} s of experience incl. the random episode), {out['wall_s']:.0f} s wall; "
+        f"numerics {out['numerics']}"
     )
+    return 0 if out["solved"] else 1

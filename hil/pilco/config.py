@@ -37,9 +37,20 @@ class PilcoConfig:
             limit L (bias in [-L, L]), one L per action (0: no bias, e.g. for a symmetric vehicle's
             rudder), or one (low, high) pair per action (pi / 2: up to the squash's peak; see
             :func:`~hil.pilco.policy.bias_interval`).
-        policy_restarts: before each improvement, this many random parameter draws are scored by
-            their expected return beside the current parameters, and the optimiser starts from the
-            best (a cheap escape from the local optimum a warm start sits in; 0: off).
+        policy_restarts: before each improvement, this many candidates (fresh draws, an RBF
+            policy's centres at visited inputs, alternating with perturbations of the current
+            parameters) are scored in one batched call by their expected return beside the current
+            parameters, and the optimiser starts from the best (an escape from the local optimum or
+            the plateau a warm start sits in; 0: off).
+        plateau_cost: a start whose mean expected cost per step is at least this is on the saturating
+            cost's plateau, where its gradient vanishes: the search then ranks and optimises first
+            under the cost widened by each of ``plateau_widths`` in turn, the true cost last, and
+            keeps the best policy under the true cost found after the widest stage (None: off).
+        plateau_widths: the width factors of those stages (each divides the weights by its square).
+        model_capacity: support points of the compiled rollout: the model's posterior is padded to
+            this fixed size, so a growing data set never compiles a new shape (None: the larger of
+            ``gp.sparse_threshold`` and ``gp.n_inducing``; 0: multiples of ``pad_step``, one compile
+            per bucket, cheaper per evaluation while the data set is small).
         obs_noise: (D,) variance of the measurement noise on the state the policy acts on, for the
             rollout's policy step (None: the policy sees the state itself). A model trained on
             smoothed data never sees this noise; without it, gains on noisy inputs look free.
@@ -53,7 +64,8 @@ class PilcoConfig:
             lies beyond the clipped sine's peak, on one side, all along the predicted rollout is redrawn
             (``PilcoLearner.revive_saturated``): the squash is flat there, and the optimiser gets no
             gradient that could bring it back.
-        pad_step: support points are padded to a multiple of this (one compile per bucket).
+        pad_step: with ``model_capacity=0`` (or a model larger than it), support points are padded
+            to a multiple of this.
     """
 
     state_dim: int
@@ -80,13 +92,22 @@ class PilcoConfig:
     limit_weight: float = 0.0
     linear_gain_limit: float | None = 1.5
     linear_bias_limit: Any = float(np.pi / 2)
-    policy_restarts: int = 0
+    policy_restarts: int = 4
+    plateau_cost: float | None = 0.9
+    plateau_widths: tuple[float, ...] = (4.0,)
+    model_capacity: int | None = None
     obs_noise: Any = None
     noise_gain_limit: float | None = None
     linear_mask: Any = None
     revive_saturated: bool = False
     pad_step: int = 64
     seed: int = 0
+
+    def capacity(self) -> int:
+        """Support points every compiled rollout of this learner has (0: bucketed by ``pad_step``)."""
+        if self.model_capacity is not None:
+            return int(self.model_capacity)
+        return max(int(self.gp.sparse_threshold), int(self.gp.n_inducing))
 
     def spec(self) -> RolloutSpec:
         """The static rollout description."""

@@ -72,6 +72,8 @@ class GPModel:
     Attributes:
         kind: "full" or "fitc".
         restart_values: per output, the final objective value of each restart (index 0: init).
+        n_nonfinite: trial points of the evidence optimisation whose value or gradient was not
+            finite (the optimiser saw a 1e300 substitute and backed off).
     """
 
     hyper: GPHyperparameters
@@ -81,6 +83,7 @@ class GPModel:
     y: np.ndarray
     restart_values: list[list[float]]
     seconds: float = 0.0
+    n_nonfinite: int = 0
 
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Latent mean and variance (N, E) at deterministic inputs x (N, D)."""
@@ -114,18 +117,24 @@ def initial_hyperparameters(x: np.ndarray, y: np.ndarray, curb: Curb) -> GPHyper
 
 def _minimise(
     vg: Callable[[np.ndarray], tuple[float, np.ndarray]], raw0: np.ndarray, maxiter: int
-) -> tuple[np.ndarray, float]:
-    """L-BFGS-B on one output; a non-finite trial point is rejected (huge value) rather than used."""
+) -> tuple[np.ndarray, float, int]:
+    """L-BFGS-B on one output; a non-finite trial point is rejected (huge value) rather than used.
+
+    Returns:
+        (raw optimum, its value, number of non-finite trial points substituted).
+    """
+    rejected = [0]
 
     def fun(r: np.ndarray) -> tuple[float, np.ndarray]:
         f, g = vg(r)
         f, g = float(f), np.asarray(g, dtype=np.float64)
         if not (np.isfinite(f) and np.all(np.isfinite(g))):
+            rejected[0] += 1
             return 1e300, np.zeros_like(r)
         return f, g
 
     res = sopt.minimize(fun, raw0, jac=True, method="L-BFGS-B", options={"maxiter": maxiter})
-    return np.asarray(res.x), float(res.fun)
+    return np.asarray(res.x), float(res.fun), rejected[0]
 
 
 def _objective(
@@ -192,13 +201,15 @@ def _fit_gp(x: np.ndarray, y: np.ndarray, cfg: GPFitConfig, init: GPHyperparamet
                                                          np.maximum(init.noise_var / scale**2, 2.0 * curb.noise_floor))
     ls, sf2, sn2 = np.empty((e, d)), np.empty(e), np.empty(e)
     restart_values: list[list[float]] = []
+    n_nonfinite = 0
     for a in range(e):
         raw0 = pack_raw(start.lengthscales[a], start.signal_var[a], start.noise_var[a], curb)
         rawh = pack_raw(heur.lengthscales[a], heur.signal_var[a], heur.noise_var[a], curb)
         starts = [raw0] + [rawh + rng.normal(0.0, 1.0, rawh.shape) for _ in range(cfg.restarts)]
         vg = _objective(cfg, xs, ys[:, a], zs, input_std)
         results = [_minimise(vg, s, cfg.maxiter) for s in starts]
-        values = [f for _, f in results]
+        n_nonfinite += sum(k for _, _, k in results)
+        values = [f for _, f, _ in results]
         restart_values.append(values)
         best = int(np.argmin(values))
         if not np.isfinite(values[best]) or values[best] >= 1e300:
@@ -209,4 +220,5 @@ def _fit_gp(x: np.ndarray, y: np.ndarray, cfg: GPFitConfig, init: GPHyperparamet
     hyper = GPHyperparameters(ls, sf2 * scale**2, sn2 * scale**2)
     post = (fitc_posterior(hyper.lengthscales, hyper.signal_var, hyper.noise_var, x, y, z) if sparse
             else full_posterior(hyper, x, y))
-    return GPModel(hyper, post, "fitc" if sparse else "full", x, y, restart_values, time.perf_counter() - t0)
+    return GPModel(hyper, post, "fitc" if sparse else "full", x, y, restart_values, time.perf_counter() - t0,
+                   n_nonfinite)

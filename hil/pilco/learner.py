@@ -19,7 +19,7 @@ vector) and call ``fit_model`` / ``improve_policy`` / ``save_policy``. ``cost_we
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -28,23 +28,15 @@ import numpy as np
 from hil.pilco._jax import jnp
 from hil.pilco.config import PilcoConfig
 from hil.pilco.dataset import Dataset
-from hil.pilco.errors import ConfigError
-from hil.pilco.gp import GPModel, fit_gp
-from hil.pilco.kernels import se_ard
-from hil.pilco.linalg import JITTER
-from hil.pilco.linear_fit import fit_linear, saturated_actions
+from hil.pilco.errors import ConfigError, NonFiniteError, NumericalError
+from hil.pilco.gp import GPFitConfig, GPHyperparameters, GPModel, fit_gp
 from hil.pilco.moments import augment_moments
-from hil.pilco.optimise import (
-    PolicyOptResult,
-    evaluate_policy,
-    loop_arrays,
-    optimise_policy,
-    predict_trajectory,
-)
-from hil.pilco.policy import LinearPolicy, Params, RBFPolicy, bias_interval
+from hil.pilco.optimise import PolicyOptResult, evaluate_policy, loop_arrays, predict_trajectory, screen_returns
+from hil.pilco.policy import LinearPolicy, Params, Policy, RBFPolicy
 from hil.pilco.policy_file import NumpyPolicy, augment, save_policy
 from hil.pilco.posterior import GPPosterior, bucket_size, pad_posterior
-from hil.pilco.propagate import LoopArrays
+from hil.pilco.propagate import LoopArrays, with_cov_jitter
+from hil.pilco.search import RETRY_JITTERS, SearchSettings, jitter_scale, search_policy
 
 
 class Environment(Protocol):
@@ -71,10 +63,23 @@ class TrialRecord:
     states: np.ndarray | None = None
     actions: np.ndarray | None = None
     episode_cost: float | None = None
+    numerics: dict[str, int] = field(default_factory=dict)
+
+
+def _numerics() -> dict[str, int]:
+    return {"gp_fit_retries": 0, "gp_nonfinite_evidence": 0, "policy_nonfinite_points": 0, "rollout_retries": 0}
 
 
 class PilcoLearner:
-    """Holds the dataset, the model and the policy parameters; each method is one PILCO stage."""
+    """Holds the dataset, the model and the policy parameters; each method is one PILCO stage.
+
+    ``numerics`` counts, over the learner's life, what numerical trouble was absorbed:
+    ``gp_fit_retries`` (GP fits repeated after a numerical failure: heuristic start instead of the
+    warm start, a higher noise floor, fewer inducing points), ``gp_nonfinite_evidence`` (evidence
+    trial points that were not finite, replaced by 1e300), ``policy_nonfinite_points`` (policy trial
+    points replaced by the best value plus 1e6) and ``rollout_retries`` (returns or predictions
+    repeated with more covariance jitter, see :data:`~hil.pilco.search.RETRY_JITTERS`).
+    """
 
     def __init__(self, config: PilcoConfig, dataset: Dataset | None = None) -> None:
         self.config = config
@@ -96,9 +101,11 @@ class PilcoLearner:
             raise ConfigError("dataset dimensions differ from the config")
         self.rng = np.random.default_rng(config.seed)
         self.revived: list[int] = []  # actions redrawn by the last improve_policy (revive_saturated)
+        self.numerics = _numerics()
+        self._jitter = 0.0  # relative covariance jitter the last rollout needed (RETRY_JITTERS)
         dp = self.spec.policy_input_dim
         if config.policy_kind == "rbf":
-            self.policy: RBFPolicy | LinearPolicy = RBFPolicy(
+            self.policy: Policy = RBFPolicy(
                 dp, config.action_dim, config.n_centres, squash=config.policy_squash
             )
         elif config.policy_kind == "linear":
@@ -111,7 +118,7 @@ class PilcoLearner:
         mz, cz = (np.asarray(a, float) for a in augment_moments(
             jnp.asarray(config.init_mean, dtype=jnp.float64), jnp.asarray(config.init_cov, dtype=jnp.float64),
             self.spec.angle_indices))
-        pin = list(self.spec.policy_inputs)  # type: ignore[arg-type]
+        pin = list(self.spec.policy_index)
         self._init_inputs = (mz[pin], cz[np.ix_(pin, pin)] + 1e-12 * np.eye(len(pin)))
         self.params: Params = self._draw_params()
         self.model: GPModel | None = None
@@ -126,7 +133,7 @@ class PilcoLearner:
             state_dim=self.config.state_dim,
             action_dim=self.config.action_dim,
             angle_indices=self.spec.angle_indices,
-            policy_inputs=tuple(self.spec.policy_inputs),  # type: ignore[arg-type]
+            policy_inputs=self.spec.policy_index,
             u_max=np.asarray(self.config.u_max, float),
             arrays=self.policy.export(self.params),
             metadata=meta,
@@ -148,25 +155,11 @@ class PilcoLearner:
             self.config.state_dim,
             self.config.action_dim,
             self.spec.angle_indices,
-            tuple(self.spec.policy_inputs),  # type: ignore[arg-type]
+            self.spec.policy_index,
         )
         if not same:
             raise ConfigError("saved policy does not match this learner (kind, squash, dimensions or inputs)")
-        arr = policy.arrays
-        if isinstance(self.policy, LinearPolicy):
-            self.params = {"weights": arr["weights"].copy(), "bias": arr["bias"].copy()}
-            return
-        if arr["centres"].shape[0] != self.policy.n_centres:
-            raise ConfigError(f"saved policy has {arr['centres'].shape[0]} centres, expected {self.policy.n_centres}")
-        c, ls = arr["centres"], arr["lengthscales"]
-        eye = np.eye(c.shape[0])
-        # the same regularised matrix the traced Cholesky factorised (noise plus relative jitter)
-        reg = (1.0 + self.policy.noise_var) * JITTER + self.policy.noise_var
-        targets = np.stack(
-            [(se_ard(c, c, ls[f], 1.0, xp=np) + reg * eye) @ arr["beta"][:, f] for f in range(ls.shape[0])],
-            axis=1,
-        )
-        self.params = {"centres": c.copy(), "targets": targets, "log_lengthscales": np.log(ls)}
+        self.params = self.policy.from_export(policy.arrays)
 
     def collect(
         self, env: Environment, *, random: bool = False, horizon: int | None = None
@@ -191,50 +184,65 @@ class PilcoLearner:
         return s, a
 
     def fit_model(self) -> GPModel:
-        """Fit the dynamics GP to the dataset (warm start from the previous fit)."""
-        x, y = self.dataset.model_data(self.spec.angle_indices, self.spec.dynamics_inputs)
+        """Fit the dynamics GP to the dataset (warm start from the previous fit).
+
+        A numerical failure is retried (counted in ``numerics["gp_fit_retries"]``): from the
+        heuristic start instead of the warm start, then with a 100 times higher noise floor, then
+        with half the inducing points.
+
+        Raises:
+            NumericalError: every retry failed too.
+        """
+        x, y = self.dataset.model_data(self.spec.angle_indices, self.spec.dynamics_index)
         init = self.model.hyper if self.model is not None else None
-        self.model = fit_gp(x, y, config=self.config.gp, init=init)
-        return self.model
+        last: NumericalError | None = None
+        for gp_config, start in self._fit_attempts(init, len(x)):
+            try:
+                model = fit_gp(x, y, config=gp_config, init=start)
+            except NumericalError as exc:
+                last = exc
+                self.numerics["gp_fit_retries"] += 1
+                continue
+            self.numerics["gp_nonfinite_evidence"] += model.n_nonfinite
+            self.model = model
+            return model
+        assert last is not None
+        raise last
+
+    def _fit_attempts(self, init: GPHyperparameters | None, n: int) -> list[tuple[GPFitConfig, GPHyperparameters | None]]:
+        cfg = self.config.gp
+        attempts: list[tuple[GPFitConfig, GPHyperparameters | None]] = [(cfg, init)]
+        if init is not None:
+            attempts.append((cfg, None))
+        attempts.append((replace(cfg, curb=replace(cfg.curb, noise_floor=100.0 * cfg.curb.noise_floor)), None))
+        if n > cfg.sparse_threshold and cfg.n_inducing >= 20:
+            attempts.append((replace(cfg, n_inducing=cfg.n_inducing // 2), None))
+        return attempts
 
     def _posterior(self) -> GPPosterior:
         if self.model is None:
             raise ConfigError("fit_model() must be called before the policy can be evaluated")
         post = self.model.posterior
-        if self.model.kind == "fitc":  # a fixed number of inducing points: the shape never changes
-            return post
-        return pad_posterior(post, bucket_size(np.shape(post.support)[0], self.config.pad_step))
+        n, capacity = int(np.shape(post.support)[0]), self.config.capacity()
+        # one padded shape for the whole campaign: zero weights on the padding change no prediction
+        return pad_posterior(post, capacity if n <= capacity else bucket_size(n, self.config.pad_step))
 
     def _draw_params(self, restart: bool = False) -> Params:
-        """Fresh policy parameters (the policy's own initialisation, from ``self.rng``)."""
-        kw = {} if self.config.policy_lengthscales is None else {"lengthscales": self.config.policy_lengthscales}
-        params = self._masked(self.policy.init_params(self.rng, *self._init_inputs, **kw))
-        if isinstance(self.policy, LinearPolicy):
-            low, high = bias_interval(self.config.linear_bias_limit, self.policy.action_dim)
-            if restart:
-                # A linear policy starts at zero bias, i.e. mid-range actions: a restart needs other operating points too.
-                params["bias"] = self.rng.uniform(low, high)
-            else:
-                params["bias"] = np.clip(np.asarray(params["bias"], float), low, high)
-        return params
-
-    def _mask(self) -> np.ndarray:
-        """The linear policy's (F, Dp) ``linear_mask`` (all True without one)."""
-        shape = (self.policy.action_dim, self.policy.input_dim)
-        mask = np.ones(shape, bool) if self.config.linear_mask is None else np.asarray(self.config.linear_mask, bool)
-        if mask.shape != shape:
-            raise ConfigError(f"linear_mask has shape {mask.shape}, expected {shape}")
-        return mask
+        """Fresh policy parameters (the policy's own initialisation, from ``self.rng``); a restart's
+        draw may place its features at the policy inputs visited so far."""
+        data = self._features(self.dataset.states) if restart and len(self.dataset) else None
+        params = self.policy.draw(self.rng, *self._init_inputs, restart=restart,
+                                  lengthscales=self.config.policy_lengthscales,
+                                  bias_limit=self.config.linear_bias_limit, data=data)
+        return self._masked(params)
 
     def _masked(self, params: Params) -> Params:
-        """The linear policy's parameters with the gains outside ``linear_mask`` set to zero."""
-        if self.config.linear_mask is None or not isinstance(self.policy, LinearPolicy):
-            return params
-        return {**params, "weights": np.where(self._mask(), np.asarray(params["weights"], float), 0.0)}
+        """The parameters with the entries outside ``linear_mask`` set to zero (a linear policy's)."""
+        return self.policy.masked(params, self.config.linear_mask)
 
     def _features(self, states: np.ndarray) -> np.ndarray:
         """The policy's inputs z[policy_inputs] for states (N, D), z = [x, sin x_a, cos x_a]."""
-        return augment(states, self.spec.angle_indices)[:, list(self.spec.policy_inputs)]  # type: ignore[arg-type]
+        return augment(states, self.spec.angle_indices)[:, list(self.spec.policy_index)]
 
     def imitate(self, states: np.ndarray, actions: np.ndarray) -> None:
         """Set the linear policy to the least-squares fit of (state, action) pairs, e.g. a
@@ -250,14 +258,13 @@ class PilcoLearner:
         Raises:
             ConfigError: the policy is not linear, or the shapes do not match.
         """
-        if not isinstance(self.policy, LinearPolicy):
-            raise ConfigError("only a linear policy can be fitted to demonstrations")
         states, actions = np.atleast_2d(np.asarray(states, float)), np.atleast_2d(np.asarray(actions, float))
         if states.shape[1:] != (self.config.state_dim,) or actions.shape != (len(states), self.config.action_dim):
             raise ConfigError(f"imitate needs (N, {self.config.state_dim}) states and (N, {self.config.action_dim}) "
                               f"actions, got {states.shape} and {actions.shape}")
-        weights, bias = fit_linear(self._features(states), actions, np.asarray(self.config.u_max, float), self._mask())
-        flat = self.policy.flatten({"weights": weights, "bias": bias})
+        fitted = self.policy.fit_demonstration(self._features(states), actions, np.asarray(self.config.u_max, float),
+                                               self.config.linear_mask)
+        flat = self.policy.flatten(fitted)
         bounds = self._bounds()
         if bounds is not None:
             flat = np.clip(flat, *bounds)
@@ -271,67 +278,71 @@ class PilcoLearner:
         Returns:
             The indices of the actions redrawn (none for other policies).
         """
-        if not isinstance(self.policy, LinearPolicy) or self.config.policy_squash != "sin_clip" or self.model is None:
+        if self.model is None:
             return []
         means = np.vstack([np.asarray(self.config.init_mean, float)[None], np.asarray(self.predict()["state_mean"], float)])
-        weights, bias = np.array(self.params["weights"], float), np.array(self.params["bias"], float)
-        dead = saturated_actions(self._features(means), weights, bias)
+        dead = self.policy.saturated(self._features(means), self.params)
         if dead:
             fresh = self._draw_params()
-            weights[dead], bias[dead] = np.asarray(fresh["weights"])[dead], np.asarray(fresh["bias"])[dead]
-            self.params = {"weights": weights, "bias": bias}
+            self.params = {k: np.array(v, float) for k, v in self.params.items()}
+            for k, v in fresh.items():  # the dead actions' rows of every (F, ...) parameter
+                self.params[k][dead] = np.asarray(v)[dead]
         return dead
 
+    def _candidates(self) -> list[Params]:
+        """``policy_restarts`` candidates from ``self.rng``: fresh draws alternating with the current
+        parameters perturbed by N(0, 0.1^2) in the flat coordinates (within bounds and mask)."""
+        out = []
+        base = self.policy.flatten(self.params)
+        bounds = self._bounds()
+        for k in range(self.config.policy_restarts):
+            if k % 2 == 0:
+                out.append(self._draw_params(restart=True))
+                continue
+            flat = base + 0.1 * self.rng.standard_normal(base.shape)
+            out.append(self._masked(self.policy.unflatten(flat if bounds is None else np.clip(flat, *bounds))))
+        return out
+
     def screen_restarts(self) -> tuple[int, float]:
-        """Score ``policy_restarts`` random draws and the current parameters; keep the best.
+        """Score ``policy_restarts`` candidates and the current parameters in one batched call; keep the best.
 
         Returns:
             (index of the winner, 0 = the current parameters; its expected return).
         """
-        best, best_value = 0, self.expected_return()[0]
-        current = self.params
-        for k in range(1, self.config.policy_restarts + 1):
-            candidate = self._draw_params(restart=True)
-            self.params = candidate
-            value = self.expected_return()[0]
-            if np.isfinite(value) and value < best_value:
-                best, best_value, current = k, value, candidate
-        self.params = current
-        return best, best_value
+        candidates = [self.params, *self._candidates()]
+        flats = np.stack([self.policy.flatten(p) for p in candidates])
+        values = self._retried(lambda arr: screen_returns(self.policy, flats, self._posterior(), self.spec, arr),
+                               lambda v: bool(np.isfinite(v).any()))
+        best = int(np.argmin(values))
+        self.params = candidates[best]
+        return best, float(values[best])
 
     def improve_policy(self, maxiter: int | None = None) -> PolicyOptResult:
-        """Optimise the policy on the current model (L-BFGS-B), after screening restarts; keeps the best parameters.
+        """Optimise the policy on the current model (:func:`~hil.pilco.search.search_policy`): restart
+        candidates screened with the current parameters, a wider cost first when even the best is
+        on the saturating cost's plateau, L-BFGS-B, the best parameters kept; a non-finite return
+        is retried with covariance jitter (``numerics["rollout_retries"]``).
 
         The screening's time counts against ``policy_time_budget``.
+
+        Raises:
+            NonFiniteError: no candidate had a finite return, whatever the jitter.
         """
-        t0 = time.perf_counter()
         self.params = self._masked(self.params)
         self.revived = self.revive_saturated() if self.config.revive_saturated else []
-        if self.config.policy_restarts > 0:
-            self.screen_restarts()
-        budget = self.config.policy_time_budget
-        if budget is not None:
-            budget = max(budget - (time.perf_counter() - t0), 0.25 * budget)
-        res = optimise_policy(
-            self.policy,
-            self.params,
-            self._posterior(),
-            self.spec,
-            self.arrays,
-            maxiter=maxiter or self.config.policy_maxiter,
-            time_budget=budget,
-            bounds=self._bounds(),
-        )
+        settings = SearchSettings(maxiter or self.config.policy_maxiter, self.config.policy_time_budget,
+                                  self.config.plateau_cost, tuple(self.config.plateau_widths))
+        res, self._jitter = search_policy(self.policy, self.params, self._candidates(), self._posterior(), self.spec,
+                                          self.arrays, settings, bounds=self._bounds(), jitter=self._jitter)
+        self.numerics["rollout_retries"] += res.retries
+        self.numerics["policy_nonfinite_points"] += res.n_rejected
         self.params = res.params
         return res
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
-        if not isinstance(self.policy, LinearPolicy):
-            return None
-        n = self.policy.n_params
-        low, high = np.full(n, -np.inf), np.full(n, np.inf)
+        scale = None
         if self.config.linear_gain_limit is not None and len(self.dataset) >= 2:
-            pin = list(self.spec.policy_inputs)  # type: ignore[arg-type]
+            pin = list(self.spec.policy_index)
             scale = self._features(self.dataset.states).std(axis=0)
             if self.config.obs_noise is not None and self.config.noise_gain_limit is not None:
                 # z = [x, sin x_a, cos x_a]; a sin/cos feature's noise is at most its angle's (|d sin x/dx| <= 1)
@@ -339,22 +350,45 @@ class PilcoLearner:
                 noise_sd = np.sqrt(np.r_[noise, np.tile(noise[list(self.spec.angle_indices)], 2)][pin])
                 # |W_fj| <= min(gain_limit / std_j, noise_gain_limit / noise_sd_j), as one input scale
                 scale = np.maximum(scale, noise_sd * self.config.linear_gain_limit / self.config.noise_gain_limit)
-            low, high = self.policy.param_bounds(scale, self.config.linear_gain_limit, self.config.linear_bias_limit)
-        if self.config.linear_mask is not None:
-            ones = {"weights": np.ones((self.policy.action_dim, self.policy.input_dim)), "bias": np.ones(self.policy.action_dim)}
-            free = self.policy.flatten(self._masked(ones)) > 0
-            low, high = np.where(free, low, 0.0), np.where(free, high, 0.0)
-        if not (np.isfinite(low).any() or np.isfinite(high).any()):
-            return None
-        return low, high
+        return self.policy.bounds(scale, self.config.linear_gain_limit, self.config.linear_bias_limit,
+                                  self.config.linear_mask)
+
+    def _retried(self, run: Any, ok: Any = None) -> Any:
+        """``run(arrays)`` at the current covariance jitter, then at each larger one of
+        :data:`~hil.pilco.search.RETRY_JITTERS` while it raises NonFiniteError (or ``ok`` rejects it)."""
+        scale = jitter_scale(self.arrays)
+        last: Exception | None = None
+        for rel in (j for j in RETRY_JITTERS if j >= self._jitter):
+            try:
+                out = run(with_cov_jitter(self.arrays, rel * scale) if rel > 0 else self.arrays)
+            except NonFiniteError as exc:
+                last = exc
+            else:
+                if ok is None or ok(out):
+                    self._jitter = rel
+                    return out
+                last = NonFiniteError("no finite expected return")
+            self.numerics["rollout_retries"] += 1
+        assert last is not None
+        raise last
 
     def expected_return(self, *, with_grad: bool = False) -> tuple[float, np.ndarray | None]:
-        """Predicted summed expected cost of the current policy (and gradient)."""
-        return evaluate_policy(self.policy, self.params, self._posterior(), self.spec, self.arrays, with_grad=with_grad)
+        """Predicted summed expected cost of the current policy (and gradient).
+
+        Raises:
+            NonFiniteError: not finite even with the largest covariance jitter.
+        """
+        post = self._posterior()
+        return self._retried(lambda arr: evaluate_policy(self.policy, self.params, post, self.spec, arr, with_grad=with_grad))
 
     def predict(self) -> dict[str, np.ndarray]:
-        """Predicted trajectory of the current policy under the model."""
-        return predict_trajectory(self.policy, self.params, self._posterior(), self.spec, self.arrays)
+        """Predicted trajectory of the current policy under the model.
+
+        Raises:
+            NonFiniteError: not finite even with the largest covariance jitter.
+        """
+        post = self._posterior()
+        return self._retried(lambda arr: predict_trajectory(self.policy, self.params, post, self.spec, arr))
 
     def save_policy(self, path: str | Path, metadata: dict[str, Any] | None = None) -> str:
         """Write the current policy file; returns its SHA-256."""
@@ -370,7 +404,7 @@ class PilcoLearner:
         model = self.fit_model()
         fit_s = time.perf_counter() - t0
         res = self.improve_policy()
-        rec = TrialRecord(len(self.history) + 1, len(self.dataset), model.kind, fit_s, res)
+        rec = TrialRecord(len(self.history) + 1, len(self.dataset), model.kind, fit_s, res, numerics=dict(self.numerics))
         if env is not None:
             rec.states, rec.actions = self.collect(env)
             rec.episode_cost = self.episode_cost(rec.states)

@@ -31,6 +31,14 @@ def _flat_return(flat: Any, post: GPPosterior, arr: LoopArrays, *, policy: Polic
 # Module-level jit: the cache key is (policy, spec, array shapes), so a new model with the same
 # (padded) shapes reuses the compiled code.
 return_and_grad = jax.jit(jax.value_and_grad(_flat_return), static_argnames=("policy", "spec"))
+# Restart candidates in one call: vmap batches the K rollouts' n x n kernels into larger arrays
+# (fewer, bigger XLA ops); forward only, the screening needs no gradient.
+_batch_return = jax.jit(
+    lambda flats, post, arr, *, policy, spec: jax.vmap(lambda f: _flat_return(f, post, arr, policy=policy, spec=spec))(
+        flats
+    ),
+    static_argnames=("policy", "spec"),
+)
 _trajectory = jax.jit(
     lambda flat, post, arr, *, policy, spec: trajectory(policy, spec, policy.unflatten(flat), post, arr),
     static_argnames=("policy", "spec"),
@@ -39,7 +47,13 @@ _trajectory = jax.jit(
 
 @dataclass
 class PolicyOptResult:
-    """Outcome of :func:`optimise_policy`: best params, its expected return and the run record."""
+    """Outcome of :func:`optimise_policy`: best params, its expected return and the run record.
+
+    ``n_rejected`` counts the trial points whose value or gradient was not finite (the optimiser saw
+    a substitute, the best value plus 1e6). The learner's policy search fills the rest:
+    ``restart`` (index of the start it optimised from, 0: the current parameters), ``stages`` (cost
+    widths optimised in turn, the true cost last), ``retries`` (attempts after a non-finite return).
+    """
 
     params: Params
     value: float
@@ -48,6 +62,9 @@ class PolicyOptResult:
     n_rejected: int
     seconds: float
     message: str
+    restart: int = 0
+    stages: tuple[float, ...] = (1.0,)
+    retries: int = 0
 
 
 def loop_arrays(
@@ -93,7 +110,7 @@ def loop_arrays(
     noise = np.zeros(d) if obs_noise is None else np.asarray(obs_noise, float)
     if noise.shape != (d,) or not np.all(np.isfinite(noise) & (noise >= 0)):
         raise ConfigError(f"obs_noise must be {d} finite variances >= 0, got {noise}")
-    arrays = (u_max, init_mean, cov, cost_target, cost_weights, low, high, limit_weight, noise)
+    arrays = (u_max, init_mean, cov, cost_target, cost_weights, low, high, limit_weight, noise, 0.0)
     return LoopArrays(*(jnp.asarray(a, dtype=jnp.float64) for a in arrays))
 
 
@@ -123,6 +140,14 @@ def evaluate_policy(
         return float(v), None
     check_finite(g, what="gradient of the expected return")
     return float(v), np.asarray(g)
+
+
+def screen_returns(policy: Policy, flats: np.ndarray, post: GPPosterior, spec: RolloutSpec, arr: LoopArrays) -> np.ndarray:
+    """Expected returns (K,) of K flat parameter vectors (K, n_params) in one batched call; a
+    non-finite return is reported as +inf (a candidate to skip, not an error)."""
+    _check_model(post, spec)
+    values = np.asarray(_batch_return(jnp.asarray(flats), post, arr, policy=policy, spec=spec), dtype=np.float64)
+    return np.where(np.isfinite(values), values, np.inf)
 
 
 def predict_trajectory(
@@ -168,12 +193,13 @@ def optimise_policy(
         x0 = np.clip(x0, *bounds)
         params = policy.unflatten(x0)
     v0, g0 = evaluate_policy(policy, params, post, spec, arr, with_grad=True)
+    start_grad = np.zeros_like(x0) if g0 is None else g0
     best = {"f": v0, "x": x0.copy()}
     counts = {"evals": 1, "rejected": 0}
 
     def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
         if np.array_equal(x, x0):  # L-BFGS-B starts where the check above already evaluated
-            return v0, g0  # type: ignore[return-value]
+            return v0, start_grad
         counts["evals"] += 1
         v, g = return_and_grad(jnp.asarray(x), post, arr, policy=policy, spec=spec)
         v, g = float(v), np.asarray(g, dtype=np.float64)

@@ -16,7 +16,8 @@ import numpy as np
 from hil.pilco._jax import jax, jnp
 from hil.pilco.errors import ConfigError
 from hil.pilco.kernels import se_ard
-from hil.pilco.linalg import cho_solve, cholesky
+from hil.pilco.linalg import JITTER, cho_solve, cholesky
+from hil.pilco.linear_fit import fit_linear, saturated_actions
 from hil.pilco.moments import (
     Moments,
     clipped_sin_moments,
@@ -24,6 +25,7 @@ from hil.pilco.moments import (
     sat_moments,
     squash_moments,
 )
+from hil.pilco.params import POSITIVE
 from hil.pilco.posterior import GPPosterior
 
 Params = dict[str, Any]
@@ -39,8 +41,13 @@ def _check_squash(squash: str) -> None:
         raise ConfigError(f"squash must be one of {sorted(SQUASH_MOMENTS)}, got {squash!r}")
 
 
-class _FlatParams:
-    """Fixed-order flattening of a params dict (keys and shapes from ``param_shapes``)."""
+class _PolicyBase:
+    """Fixed-order flattening of a params dict (keys and shapes from ``param_shapes``), and the
+    behaviour every policy has: the defaults here are those of a policy without box bounds, masks,
+    saturation revival or a least-squares fit; :class:`LinearPolicy` overrides them."""
+
+    action_dim: int
+    input_dim: int
 
     def param_shapes(self) -> dict[str, tuple[int, ...]]:  # pragma: no cover - overridden
         raise NotImplementedError
@@ -63,9 +70,46 @@ class _FlatParams:
             i += size
         return out
 
+    def draw(self, rng: np.random.Generator, mean: np.ndarray, cov: np.ndarray, *, restart: bool = False,
+             lengthscales: np.ndarray | None = None, bias_limit: Any = np.pi / 2,
+             data: np.ndarray | None = None) -> Params:  # pragma: no cover - overridden
+        """Fresh parameters for inputs ~ N(mean, cov); ``restart``: a draw for a policy-search restart,
+        ``data``: (N, Dp) policy inputs seen so far (where a restart may place its features)."""
+        raise NotImplementedError
+
+    def from_export(self, arrays: dict[str, np.ndarray]) -> Params:  # pragma: no cover - overridden
+        """Parameters from the arrays of :meth:`export` (a saved policy file).
+
+        Raises:
+            ConfigError: the arrays do not fit this policy's shapes.
+        """
+        raise NotImplementedError
+
+    def masked(self, params: Params, mask: np.ndarray | None) -> Params:
+        """``params`` with the entries outside ``mask`` (F, Dp) fixed at zero (no mask: all free)."""
+        return params
+
+    def bounds(self, input_scale: np.ndarray, gain_limit: float | None, bias_limit: Any,
+               mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+        """Flat (low, high) box for the optimiser, or None (unbounded)."""
+        return None
+
+    def saturated(self, features: np.ndarray, params: Params) -> list[int]:
+        """Actions whose squash is flat over all of ``features`` (N, Dp): no gradient reaches them."""
+        return []
+
+    def fit_demonstration(self, features: np.ndarray, actions: np.ndarray, u_max: np.ndarray,
+                          mask: np.ndarray | None) -> Params:
+        """Least-squares parameters reproducing (features, actions).
+
+        Raises:
+            ConfigError: this policy cannot be fitted to demonstrations.
+        """
+        raise ConfigError("only a linear policy can be fitted to demonstrations")
+
 
 @dataclass(frozen=True)
-class RBFPolicy(_FlatParams):
+class RBFPolicy(_PolicyBase):
     """``u0_f(x) = sum_i beta_fi exp(-0.5 |(x - c_i) / l_f|^2)``, beta from pseudo-targets (MATLAB congp).
 
     ``beta_f = (K_f + noise_var I)^-1 t_f`` with unit signal variance; parameters are the centres
@@ -95,13 +139,47 @@ class RBFPolicy(_FlatParams):
         return {
             "centres": c,
             "targets": 0.1 * rng.standard_normal((self.n_centres, self.action_dim)),
-            "log_lengthscales": np.tile(np.log(ls), (self.action_dim, 1)),
+            "log_lengthscales": np.tile(POSITIVE.inverse(ls), (self.action_dim, 1)),
         }
+
+    def draw(self, rng: np.random.Generator, mean: np.ndarray, cov: np.ndarray, *, restart: bool = False,
+             lengthscales: np.ndarray | None = None, bias_limit: Any = np.pi / 2,
+             data: np.ndarray | None = None) -> Params:
+        """:meth:`init_params`; a restart places its centres at visited inputs (``data``, jittered by
+        a tenth of their spread) and draws targets of unit scale.
+
+        Centres drawn only around the start leave the policy near zero wherever the system went
+        since, and 0.1-scale targets barely move it: such restarts all predict the same return.
+        """
+        params = self.init_params(rng, mean, cov, lengthscales)
+        if not restart:
+            return params
+        if data is not None and len(data) >= self.n_centres:
+            data = np.asarray(data, float)
+            pick = rng.choice(len(data), size=self.n_centres, replace=False)
+            spread = 0.1 * np.maximum(data.std(axis=0), 1e-6)
+            params["centres"] = data[pick] + spread * rng.standard_normal((self.n_centres, self.input_dim))
+        params["targets"] = rng.standard_normal((self.n_centres, self.action_dim))
+        return params
+
+    def from_export(self, arrays: dict[str, np.ndarray]) -> Params:
+        """Pseudo-targets recovered exactly as ``(K_f + reg I) beta_f`` (the regularised matrix the
+        traced Cholesky factorised: noise plus relative jitter)."""
+        c, ls = np.asarray(arrays["centres"], float), np.asarray(arrays["lengthscales"], float)
+        if c.shape[0] != self.n_centres:
+            raise ConfigError(f"saved policy has {c.shape[0]} centres, expected {self.n_centres}")
+        eye = np.eye(c.shape[0])
+        reg = (1.0 + self.noise_var) * JITTER + self.noise_var
+        targets = np.stack(
+            [(se_ard(c, c, ls[f], 1.0, xp=np) + reg * eye) @ arrays["beta"][:, f] for f in range(ls.shape[0])],
+            axis=1,
+        )
+        return {"centres": c.copy(), "targets": targets, "log_lengthscales": POSITIVE.inverse(ls)}
 
     def posterior(self, params: Params) -> GPPosterior:
         """The deterministic-GP form (traced): support = centres, beta (F, N), no inv_k."""
         c = params["centres"]
-        ls = jnp.exp(params["log_lengthscales"])
+        ls = POSITIVE.forward(params["log_lengthscales"])
         eye = jnp.eye(self.n_centres)
 
         def beta_one(l_f: Any, t_f: Any) -> Any:
@@ -125,7 +203,7 @@ class RBFPolicy(_FlatParams):
 
 
 @dataclass(frozen=True)
-class LinearPolicy(_FlatParams):
+class LinearPolicy(_PolicyBase):
     """``u0 = W x + b`` with W (F, Dp) and b (F,)."""
 
     input_dim: int
@@ -143,6 +221,61 @@ class LinearPolicy(_FlatParams):
         """Small random weights (0.1 N(0, 1) / sqrt(Dp)), zero bias."""
         w = 0.1 * rng.standard_normal((self.action_dim, self.input_dim)) / np.sqrt(self.input_dim)
         return {"weights": w, "bias": np.zeros(self.action_dim)}
+
+    def draw(self, rng: np.random.Generator, mean: np.ndarray, cov: np.ndarray, *, restart: bool = False,
+             lengthscales: np.ndarray | None = None, bias_limit: Any = np.pi / 2,
+             data: np.ndarray | None = None) -> Params:
+        """:meth:`init_params` with the bias in its :func:`bias_interval`; a restart draws the bias
+        uniformly there (zero bias is mid-range actions only: a restart needs other operating points)."""
+        params = self.init_params(rng, mean, cov)
+        low, high = bias_interval(bias_limit, self.action_dim)
+        params["bias"] = rng.uniform(low, high) if restart else np.clip(np.asarray(params["bias"], float), low, high)
+        return params
+
+    def from_export(self, arrays: dict[str, np.ndarray]) -> Params:
+        """The saved weights and bias."""
+        return {"weights": np.asarray(arrays["weights"], float).copy(), "bias": np.asarray(arrays["bias"], float).copy()}
+
+    def _mask(self, mask: np.ndarray | None) -> np.ndarray:
+        shape = (self.action_dim, self.input_dim)
+        m = np.ones(shape, bool) if mask is None else np.asarray(mask, bool)
+        if m.shape != shape:
+            raise ConfigError(f"linear_mask has shape {m.shape}, expected {shape}")
+        return m
+
+    def masked(self, params: Params, mask: np.ndarray | None) -> Params:
+        """The gains outside ``mask`` (F, Dp) set to zero."""
+        if mask is None:
+            return params
+        return {**params, "weights": np.where(self._mask(mask), np.asarray(params["weights"], float), 0.0)}
+
+    def bounds(self, input_scale: np.ndarray | None, gain_limit: float | None, bias_limit: Any,
+               mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+        """:meth:`param_bounds` (when ``gain_limit`` and ``input_scale`` are given), with the gains
+        outside ``mask`` pinned at zero; None if nothing is bounded."""
+        n = self.n_params
+        low, high = np.full(n, -np.inf), np.full(n, np.inf)
+        if gain_limit is not None and input_scale is not None:
+            low, high = self.param_bounds(input_scale, gain_limit, bias_limit)
+        if mask is not None:
+            free = self.flatten({"weights": self._mask(mask).astype(float), "bias": np.ones(self.action_dim)}) > 0
+            low, high = np.where(free, low, 0.0), np.where(free, high, 0.0)
+        if not (np.isfinite(low).any() or np.isfinite(high).any()):
+            return None
+        return low, high
+
+    def saturated(self, features: np.ndarray, params: Params) -> list[int]:
+        """With the clipped sine: the actions whose pre-squash output is beyond the peak, on one side,
+        at every row of ``features`` (the squash is flat there). Other squashes turn back: none."""
+        if self.squash != "sin_clip":
+            return []
+        return saturated_actions(features, np.asarray(params["weights"], float), np.asarray(params["bias"], float))
+
+    def fit_demonstration(self, features: np.ndarray, actions: np.ndarray, u_max: np.ndarray,
+                          mask: np.ndarray | None) -> Params:
+        """:func:`~hil.pilco.linear_fit.fit_linear`, each action on its ``mask`` inputs only."""
+        weights, bias = fit_linear(features, actions, u_max, self._mask(mask))
+        return {"weights": weights, "bias": bias}
 
     def moments(self, params: Params, m: Any, s: Any) -> Moments:
         """Exact linear-Gaussian moments: ``W m + b``, ``W S W^T``, ``C = W^T``."""

@@ -62,19 +62,31 @@ class RolloutSpec:
         return self.state_dim + 2 * len(self.angle_indices)
 
     @property
+    def policy_index(self) -> tuple[int, ...]:
+        """``policy_inputs`` as resolved by the constructor (never None)."""
+        return self.policy_inputs or ()
+
+    @property
+    def dynamics_index(self) -> tuple[int, ...]:
+        """``dynamics_inputs`` as resolved by the constructor (never None)."""
+        return self.dynamics_inputs or ()
+
+    @property
     def model_input_dim(self) -> int:
         """Input dimension of the dynamics GP: len(dynamics_inputs) + F."""
-        return len(self.dynamics_inputs) + self.action_dim  # type: ignore[arg-type]
+        return len(self.dynamics_index) + self.action_dim
 
     @property
     def policy_input_dim(self) -> int:
         """Input dimension of the policy."""
-        return len(self.policy_inputs)  # type: ignore[arg-type]
+        return len(self.policy_index)
 
 
 class LoopArrays(NamedTuple):
     """Array inputs of a rollout: u_max (F,), init mean (D,), init cov (D, D), cost target (Dz,), W (Dz, Dz),
-    state limits (D,) and their weight, and the variance of the policy's measurement noise (D,)."""
+    state limits (D,) and their weight, the variance of the policy's measurement noise (D,), and a
+    variance (scalar) added to every predicted state covariance (0; a retry after a non-finite return
+    raises it, see :func:`with_cov_jitter`)."""
 
     u_max: Any
     init_mean: Any
@@ -85,6 +97,7 @@ class LoopArrays(NamedTuple):
     limit_high: Any
     limit_weight: Any
     obs_noise: Any
+    cov_jitter: Any = 0.0
 
 
 OPEN_LIMIT = 1e9
@@ -137,15 +150,28 @@ def _scan(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, 
     def body(carry: tuple[Any, Any], _: Any) -> tuple[tuple[Any, Any], Any]:
         m, s = carry
         m2, s2, mu, su = step_moments(policy, spec, params, post, arr.u_max, m, s, weights, arr.obs_noise)
+        s2 = s2 + arr.cov_jitter * jnp.eye(spec.state_dim)
         mz, sz = augment_moments(m2, s2, spec.angle_indices)
         c_mean, c_var = saturating_cost_moments(mz, sz, arr.cost_target, arr.cost_weights)
         p_out = limit_probability(m2, s2, arr.limit_low, arr.limit_high)
         return (m2, s2), (m2, s2, mu, su, c_mean, c_var, p_out)
 
-    # remat: the backward pass recomputes each step from the carried (m, S), so memory stays O(H D^2)
-    # plus one step's working set, whatever the horizon
-    _, out = jax.lax.scan(jax.checkpoint(body), (arr.init_mean, arr.init_cov), None, length=spec.horizon)
+    # No remat: the O(n^2) kernels keep only O(n D) residuals (hil.pilco._gauss_sum), so storing
+    # every step's residuals is cheap, and recomputing each step's forward pass in the backward
+    # pass (jax.checkpoint) would cost one more evaluation of every n x n exponential.
+    _, out = jax.lax.scan(body, (arr.init_mean, arr.init_cov), None, length=spec.horizon)
     return out
+
+
+def with_cov_jitter(arr: LoopArrays, jitter: float) -> LoopArrays:
+    """``arr`` with ``jitter`` added to each predicted state covariance: a covariance that rounding
+    made slightly indefinite turns the next step's Cholesky factors NaN; this keeps it definite."""
+    return arr._replace(cov_jitter=jnp.asarray(jitter, dtype=jnp.float64))
+
+
+def widened(arr: LoopArrays, factor: float) -> LoopArrays:
+    """``arr`` with the saturating cost ``factor`` times wider (weights / factor^2), same shapes."""
+    return arr._replace(cost_weights=arr.cost_weights / factor**2)
 
 
 def expected_return(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, arr: LoopArrays) -> Any:

@@ -93,7 +93,7 @@ def test_restarts_keep_the_best_not_the_last(monkeypatch: pytest.MonkeyPatch) ->
 
     def fake_minimise(vg, raw0, maxiter):  # noqa: ANN001
         calls.append(raw0)
-        return raw0, next(values)
+        return raw0, next(values), 0
 
     monkeypatch.setattr(gpmod, "_minimise", fake_minimise)
     rng = np.random.default_rng(6)

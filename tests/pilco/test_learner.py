@@ -46,7 +46,7 @@ def _config(**kw) -> PilcoConfig:
         policy_kind="linear",
         gp=GPFitConfig(restarts=0, maxiter=60),
         policy_maxiter=25,
-        **kw,
+        **{"model_capacity": 64, **kw},
     )
 
 
@@ -272,13 +272,13 @@ def test_a_channel_saturated_over_all_the_data_is_redrawn_and_one_that_is_not_st
     ds = _two_random_episodes(6, 7)
     cfg = replace(_config(), policy_squash="sin_clip")
     stuck = {"weights": np.array([[0.0, 0.0]]), "bias": np.array([-np.pi / 2])}  # full action, held at its bound
-    frozen = PilcoLearner(cfg, dataset=ds)
+    frozen = PilcoLearner(replace(cfg, policy_restarts=0, plateau_cost=None), dataset=ds)
     frozen.params = {k: v.copy() for k, v in stuck.items()}
     frozen.fit_model()
     frozen.improve_policy()
     assert frozen.revived == [] and np.allclose(frozen.params["weights"], 0.0), "no gradient: nothing moved"
     assert frozen.params["bias"][0] == pytest.approx(-np.pi / 2, abs=1e-9)
-    revived = PilcoLearner(replace(cfg, revive_saturated=True), dataset=ds)
+    revived = PilcoLearner(replace(cfg, revive_saturated=True, policy_restarts=0, plateau_cost=None), dataset=ds)
     revived.params = {"weights": np.array([[-40.0, 0.0]]), "bias": np.array([-np.pi / 2])}
     revived.fit_model()
     assert revived.revive_saturated() == [], "a steep gain that crosses the peak on some states is not dead"
