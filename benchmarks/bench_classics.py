@@ -22,6 +22,7 @@ import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,7 +37,12 @@ def run_one(system: str, seed: int, trials: int, init_std: float, variant: str) 
     module = __import__(system)
     from _swingup import solve
 
-    out = solve(module.problem(variant), seed, trials=trials, maxiter=150, init_std=init_std)
+    def report(rec: Any, elapsed: float) -> None:  # progress on stderr (the parent's --logs)
+        print(f"trial {rec.trial}: predicted {rec.opt.value:.2f}, actual {rec.episode_cost:.2f}, "
+              f"{rec.opt.n_evals} evals, stages {rec.opt.stages}, start {rec.opt.restart} [{elapsed:.0f} s]",
+              file=sys.stderr, flush=True)
+
+    out = solve(module.problem(variant), seed, trials=trials, maxiter=150, init_std=init_std, report=report)
     return {"system": system, "variant": variant, "seed": seed, **out}
 
 
@@ -45,9 +51,14 @@ def _spawn(system: str, seed: int, args: argparse.Namespace, variant: str) -> di
            "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"}
     cmd = [sys.executable, __file__, "--one", system, str(seed), "--trials", str(args.trials),
            "--init-std", str(args.init_std), "--variant-name", variant]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
+    log = Path(args.logs) / f"{system}-{variant}-std{args.init_std:g}-s{seed}.log" if args.logs else None
+    if log is not None:
+        log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log or os.devnull, "w") as err:
+        proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=err, text=True, env=env, cwd=ROOT)
     if proc.returncode != 0:
-        return {"system": system, "variant": variant, "seed": seed, "error": proc.stderr[-1500:]}
+        tail = log.read_text()[-1500:] if log is not None else "(run with --logs DIR to see its output)"
+        return {"system": system, "variant": variant, "seed": seed, "error": tail}
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
@@ -60,6 +71,7 @@ def main() -> None:
     ap.add_argument("--init-std", type=float, default=0.1, help="std of the start distribution (each state)")
     ap.add_argument("--variant", action="store_true", help="the other physical constants (pendulum heavy, cart-pole long)")
     ap.add_argument("--jobs", type=int, default=1, help="runs at a time (one thread each)")
+    ap.add_argument("--logs", default=None, help="directory for each run's per-trial progress")
     ap.add_argument("--one", nargs=2, metavar=("SYSTEM", "SEED"), help=argparse.SUPPRESS)
     ap.add_argument("--variant-name", default="matlab", help=argparse.SUPPRESS)
     args = ap.parse_args()

@@ -82,9 +82,13 @@ def config(seed: int = 1, maxiter: int = 100, init_std: float = 0.1, system: Car
         policy_lengthscales=np.array([1.0, 1.0, 1.0, 0.7, 0.7]),
         # MATLAB's gSat: with the sine squash (seed 1) the actual cost of trials 2-4 stayed 34-35
         policy_squash="sat",
-        # FITC above 200 points with 200 inducing points: one compiled rollout shape for the whole
-        # run (MATLAB: FITC with 300 inducing points)
+        # FITC above 200 points with 200 inducing points (MATLAB: FITC with 300 inducing points)
         gp=GPFitConfig(restarts=1, maxiter=150, sparse_threshold=200, n_inducing=200),
+        # one compiled shape per episode's worth of data (40 points) instead of the library's fixed
+        # capacity: an evaluation costs ~n^2, and the persistent compilation cache pays each shape
+        # once per machine, not once per run
+        model_capacity=0,
+        pad_step=HORIZON,
         policy_maxiter=maxiter,
         seed=seed,
     )

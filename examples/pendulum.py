@@ -75,6 +75,11 @@ def config(seed: int = 1, maxiter: int = 150, init_std: float = 0.1, system: Pen
         policy_squash="sat",
         n_centres=10,
         gp=GPFitConfig(restarts=1, maxiter=150, sparse_threshold=300, n_inducing=200),
+        # one compiled shape per episode's worth of data (40 points) instead of the library's fixed
+        # capacity: an evaluation costs ~n^2, and the persistent compilation cache pays each shape
+        # once per machine, not once per run
+        model_capacity=0,
+        pad_step=HORIZON,
         policy_maxiter=maxiter,
         seed=seed,
     )

@@ -49,15 +49,18 @@ _EXPORTS = {
     "RolloutSpec": "propagate",
     "LoopArrays": "propagate",
     "optimise_policy": "optimise",
+    "screen_returns": "optimise",
+    "search_policy": "search",
+    "SearchSettings": "search",
     "evaluate_policy": "optimise",
     "predict_trajectory": "optimise",
     "loop_arrays": "optimise",
     "PolicyOptResult": "optimise",
     "PilcoConfig": "config",
     "PilcoLearner": "learner",
-    "Environment": "learner",
+    "Environment": "records",
     "run_pilco": "trials",
-    "TrialRecord": "learner",
+    "TrialRecord": "records",
 }
 
 __all__ = sorted(_EXPORTS)

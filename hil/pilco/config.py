@@ -47,10 +47,12 @@ class PilcoConfig:
             under the cost widened by each of ``plateau_widths`` in turn, the true cost last, and
             keeps the best policy under the true cost found after the widest stage (None: off).
         plateau_widths: the width factors of those stages (each divides the weights by its square).
-        model_capacity: support points of the compiled rollout: the model's posterior is padded to
-            this fixed size, so a growing data set never compiles a new shape (None: the larger of
-            ``gp.sparse_threshold`` and ``gp.n_inducing``; 0: multiples of ``pad_step``, one compile
-            per bucket, cheaper per evaluation while the data set is small).
+        model_capacity: support points of the compiled rollout while the model is a full GP: its
+            posterior is padded to this fixed size, so a growing data set compiles no new shape
+            (None: ``gp.sparse_threshold``, the most a full GP holds; 0: multiples of ``pad_step``,
+            one compile per bucket, cheaper per evaluation while the data set is small). A FITC
+            model has ``gp.n_inducing`` support points, its own fixed shape: a campaign compiles
+            one rollout per model kind.
         obs_noise: (D,) variance of the measurement noise on the state the policy acts on, for the
             rollout's policy step (None: the policy sees the state itself). A model trained on
             smoothed data never sees this noise; without it, gains on noisy inputs look free.
@@ -104,10 +106,10 @@ class PilcoConfig:
     seed: int = 0
 
     def capacity(self) -> int:
-        """Support points every compiled rollout of this learner has (0: bucketed by ``pad_step``)."""
+        """Support points of every full-GP rollout of this learner (0: bucketed by ``pad_step``)."""
         if self.model_capacity is not None:
             return int(self.model_capacity)
-        return max(int(self.gp.sparse_threshold), int(self.gp.n_inducing))
+        return int(self.gp.sparse_threshold)
 
     def spec(self) -> RolloutSpec:
         """The static rollout description."""

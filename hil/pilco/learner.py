@@ -19,9 +19,9 @@ vector) and call ``fit_model`` / ``improve_policy`` / ``save_policy``. ``cost_we
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -36,38 +36,10 @@ from hil.pilco.policy import LinearPolicy, Params, Policy, RBFPolicy
 from hil.pilco.policy_file import NumpyPolicy, augment, save_policy
 from hil.pilco.posterior import GPPosterior, bucket_size, pad_posterior
 from hil.pilco.propagate import LoopArrays, with_cov_jitter
+from hil.pilco.records import Environment, TrialRecord, new_numerics
 from hil.pilco.search import RETRY_JITTERS, SearchSettings, jitter_scale, search_policy
 
-
-class Environment(Protocol):
-    """What the learner needs from a system: a reset to the initial-state distribution and a step."""
-
-    def reset(self) -> np.ndarray:
-        """Start an episode; return the state (D,)."""
-        ...
-
-    def step(self, action: np.ndarray) -> np.ndarray:
-        """Apply action (F,) for one time step; return the next state (D,)."""
-        ...
-
-
-@dataclass
-class TrialRecord:
-    """One PILCO iteration: model fit, policy improvement, and the episode run with the new policy."""
-
-    trial: int
-    n_points: int
-    model_kind: str
-    fit_seconds: float
-    opt: PolicyOptResult
-    states: np.ndarray | None = None
-    actions: np.ndarray | None = None
-    episode_cost: float | None = None
-    numerics: dict[str, int] = field(default_factory=dict)
-
-
-def _numerics() -> dict[str, int]:
-    return {"gp_fit_retries": 0, "gp_nonfinite_evidence": 0, "policy_nonfinite_points": 0, "rollout_retries": 0}
+__all__ = ["Environment", "PilcoConfig", "PilcoLearner", "TrialRecord"]
 
 
 class PilcoLearner:
@@ -101,7 +73,7 @@ class PilcoLearner:
             raise ConfigError("dataset dimensions differ from the config")
         self.rng = np.random.default_rng(config.seed)
         self.revived: list[int] = []  # actions redrawn by the last improve_policy (revive_saturated)
-        self.numerics = _numerics()
+        self.numerics = new_numerics()
         self._jitter = 0.0  # relative covariance jitter the last rollout needed (RETRY_JITTERS)
         dp = self.spec.policy_input_dim
         if config.policy_kind == "rbf":
@@ -223,8 +195,10 @@ class PilcoLearner:
         if self.model is None:
             raise ConfigError("fit_model() must be called before the policy can be evaluated")
         post = self.model.posterior
+        if self.model.kind == "fitc":  # a fixed number of inducing points: the shape never changes
+            return post
         n, capacity = int(np.shape(post.support)[0]), self.config.capacity()
-        # one padded shape for the whole campaign: zero weights on the padding change no prediction
+        # one padded shape for the whole full-GP phase: zero weights on the padding change no prediction
         return pad_posterior(post, capacity if n <= capacity else bucket_size(n, self.config.pad_step))
 
     def _draw_params(self, restart: bool = False) -> Params:

@@ -130,8 +130,9 @@ def _search(
             left = settings.time_budget - (time.perf_counter() - t0)
             budget = max(left / (len(stages) - k), 0.25 * settings.time_budget / len(stages))
         stage_arr = arr if width == 1.0 else widened(arr, width)
-        res = optimise_policy(policy, policy.unflatten(x), post, spec, stage_arr, maxiter=settings.maxiter,
-                              time_budget=budget, bounds=bounds)
+        # the stages share the iterations: a search off the plateau costs what a plain one does
+        res = optimise_policy(policy, policy.unflatten(x), post, spec, stage_arr,
+                              maxiter=max(settings.maxiter // len(stages), 1), time_budget=budget, bounds=bounds)
         x = policy.flatten(res.params)
         evals, rejected = evals + res.n_evals, rejected + res.n_rejected
     assert res is not None

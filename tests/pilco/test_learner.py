@@ -239,7 +239,8 @@ def test_restart_screening_leaves_a_bad_warm_start() -> None:
     learner.params = {"weights": np.zeros((1, 2)), "bias": np.array([np.pi / 2])}  # the best constant push
     best, _ = learner.expected_return()
     winner, value = learner.screen_restarts()
-    assert value <= best + 1e-12, "the current parameters are kept unless a draw is better"
+    # batched and single evaluations differ by rounding
+    assert value <= best * (1 + 1e-9), "the current parameters are kept unless a draw is better"
 
 
 def test_imitate_recovers_a_demonstrated_linear_policy_within_mask_and_bounds() -> None:

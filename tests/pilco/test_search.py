@@ -1,0 +1,113 @@
+"""Policy search: the plateau of the saturating cost, batched screening, retries and their counts,
+the fixed model capacity and the compilation cache's location."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import hil.pilco.learner as learner_mod
+import hil.pilco.search as search_mod
+from hil.pilco._jax import CACHE_ENV, compilation_cache_dir
+from hil.pilco.errors import NonFiniteError, NotPositiveDefiniteError
+from hil.pilco.learner import PilcoLearner
+from hil.pilco.optimise import evaluate_policy, screen_returns
+
+from .test_learner import PointMass, _config, _random_dataset
+
+
+def _far_target(**kw) -> PilcoLearner:  # noqa: ANN003
+    """Point mass, target at +1 with a 0.05 wide cost: from rest every policy predicts the ceiling."""
+    cfg = replace(_config(policy_restarts=0, **kw), cost_weights=np.diag([400.0, 0.0]))
+    learner = PilcoLearner(cfg, dataset=_random_dataset(PointMass(2), 3, 40))
+    learner.fit_model()
+    learner.params = {"weights": np.zeros((1, 2)), "bias": np.array([-0.3])}  # pushing away from the target
+    return learner
+
+
+def test_a_wider_cost_leads_off_the_plateau_where_the_true_cost_is_flat() -> None:
+    flat = _far_target(plateau_cost=None)
+    start, _ = flat.expected_return()
+    assert start > 0.95 * flat.config.horizon, "the start is on the plateau"
+    plain = flat.improve_policy()
+    assert plain.stages == (1.0,) and plain.value == pytest.approx(start), "no gradient: nothing gained"
+    widened = _far_target(plateau_cost=0.9, plateau_widths=(20.0,))
+    res = widened.improve_policy()
+    assert res.stages == (20.0, 1.0)
+    assert res.value < plain.value - 0.1, (res.value, plain.value)
+    assert widened.params["bias"][0] > 0.0, "it now pushes towards the target"
+    np.testing.assert_allclose(widened.expected_return()[0], res.value)
+
+
+def test_screening_in_one_batch_equals_single_evaluations() -> None:
+    learner = PilcoLearner(replace(_config(), policy_kind="rbf", n_centres=4),
+                           dataset=_random_dataset(PointMass(1), 2, 30))
+    learner.fit_model()
+    cands = [learner.params, *learner._candidates()]
+    flats = np.stack([learner.policy.flatten(p) for p in cands])
+    batch = screen_returns(learner.policy, flats, learner._posterior(), learner.spec, learner.arrays)
+    single = [evaluate_policy(learner.policy, p, learner._posterior(), learner.spec, learner.arrays)[0] for p in cands]
+    np.testing.assert_allclose(batch, single, rtol=1e-9)
+    assert len(set(np.round(batch, 6))) == len(cands), "the candidates differ"
+
+
+def test_a_non_finite_return_is_retried_with_jitter_and_counted(monkeypatch: pytest.MonkeyPatch) -> None:
+    real = search_mod._search
+
+    def flaky(policy, flats, post, spec, arr, *a):  # noqa: ANN001, ANN002, ANN202
+        if float(arr.cov_jitter) == 0.0:
+            raise NonFiniteError("expected return is not finite")
+        return real(policy, flats, post, spec, arr, *a)
+
+    monkeypatch.setattr(search_mod, "_search", flaky)
+    learner = PilcoLearner(_config(), dataset=_random_dataset(PointMass(2), 3, 30))
+    learner.fit_model()
+    res = learner.improve_policy()
+    assert res.retries == 1 and learner.numerics["rollout_retries"] == 1
+    assert np.isfinite(res.value)
+    monkeypatch.setattr(search_mod, "_search", lambda *a: (_ for _ in ()).throw(NonFiniteError("always")))
+    with pytest.raises(NonFiniteError, match="every covariance jitter"):
+        learner.improve_policy()
+
+
+def test_a_failed_gp_fit_is_retried_from_the_heuristic_start(monkeypatch: pytest.MonkeyPatch) -> None:
+    learner = PilcoLearner(_config(), dataset=_random_dataset(PointMass(2), 3, 30))
+    learner.fit_model()
+    real, calls = learner_mod.fit_gp, []
+
+    def failing_warm(x, y, *, config, init):  # noqa: ANN001, ANN202
+        calls.append(init)
+        if init is not None:
+            raise NotPositiveDefiniteError("GP Gram matrix is not positive definite")
+        return real(x, y, config=config, init=init)
+
+    monkeypatch.setattr(learner_mod, "fit_gp", failing_warm)
+    model = learner.fit_model()
+    assert calls[0] is not None and calls[1] is None, "the warm start first, then the heuristic one"
+    assert learner.numerics["gp_fit_retries"] == 1 and learner.model is model
+
+
+def test_the_model_keeps_one_padded_shape_as_the_data_grow() -> None:
+    ds = _random_dataset(PointMass(2), 3, 20)
+    learner = PilcoLearner(_config(model_capacity=50), dataset=ds)
+    learner.fit_model()
+    assert np.shape(learner._posterior().support) == (50, 3)
+    ds.add_transitions(*(a[:25] for a in (ds.states, ds.actions, ds.next_states)))
+    learner.fit_model()
+    assert np.shape(learner._posterior().support) == (50, 3)
+    ds.add_transitions(*(a[:20] for a in (ds.states, ds.actions, ds.next_states)))
+    learner.fit_model()  # 60 points: beyond the capacity, the next multiple of pad_step
+    assert np.shape(learner._posterior().support) == (64, 3)
+
+
+def test_the_compilation_cache_dir_follows_the_environment(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "c"))
+    assert compilation_cache_dir() == tmp_path / "c"
+    monkeypatch.setenv(CACHE_ENV, "off")
+    assert compilation_cache_dir() is None
+    monkeypatch.delenv(CACHE_ENV)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert compilation_cache_dir() == tmp_path / "mullaya-hil" / "jax"
