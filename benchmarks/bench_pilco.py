@@ -30,6 +30,7 @@ import argparse
 import json
 import os
 import resource
+import signal
 import subprocess
 import sys
 import tempfile
@@ -235,6 +236,8 @@ def main() -> None:
     )
     print(hdr + (f"{'old grad':>9}{'old iter':>9}{'old ev':>7}{'speed-up':>9}{'cpu new':>8}{'cpu old':>8}{'cpu x':>6}"
                  if args.compare else ""))
+    # a terminated run still removes its worktree (the finally below)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
     old = _old_tree(args.compare) if args.compare else None
     base = [sys.executable, "benchmarks/bench_pilco.py", "--maxiter", str(args.maxiter), "--budget", str(args.budget)]
     try:
