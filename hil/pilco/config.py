@@ -95,7 +95,7 @@ class PilcoConfig:
     linear_gain_limit: float | None = 1.5
     linear_bias_limit: Any = float(np.pi / 2)
     policy_restarts: int = 4
-    plateau_cost: float | None = 0.9
+    plateau_cost: float | None = 0.6
     plateau_widths: tuple[float, ...] = (4.0,)
     model_capacity: int | None = None
     obs_noise: Any = None

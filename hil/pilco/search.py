@@ -32,7 +32,7 @@ class SearchSettings:
 
     maxiter: int = 100
     time_budget: float | None = None
-    plateau_cost: float | None = 0.9
+    plateau_cost: float | None = 0.6
     plateau_widths: tuple[float, ...] = (4.0,)
 
 
