@@ -7,6 +7,7 @@ starts on this machine with its cores; with one, the sweep joins that cluster. d
 
 from __future__ import annotations
 
+import json
 import os
 import secrets
 import time
@@ -19,7 +20,7 @@ from rich.live import Live
 from rich.table import Table
 
 from hil.commands.overrides import Override, apply, parse_grid, parse_override, plant_of, scenario_text
-from hil.commands.sweep_job import WORKER_FILE, thread_env, unpack
+from hil.commands.sweep_job import WORKER_FILE, pack, run_job, thread_env, unpack
 from hil.commands.sweep_report import campaign_row, fmt, group_rows, write
 from hil.commands.tables import WIDE, console_is_terminal
 from hil.errors import ConfigError, HilError
@@ -58,8 +59,6 @@ def plan(scenarios: tuple[str, ...], seeds: range, episodes: int, out: Path, set
 
 def finished(job: dict[str, Any]) -> dict[str, Any] | None:
     """The campaign's summary when it already flew all its dives, else None."""
-    import json
-
     path = Path(job["run_dir"]) / "summary.json"
     if not path.exists():
         return None
@@ -133,14 +132,10 @@ def sweep_command(scenarios: tuple[str, ...], seeds: int, first_seed: int, episo
 def _run_all(ray: Any, todo: list[dict[str, Any]], results: dict[str, tuple[dict[str, Any] | None, str]],
              cpus: int, retries: int, console: Console, start: float) -> None:
     """Submit every job, collect each as it ends, and show the progress."""
-    from hil.commands.sweep_job import run_job
-
     task = ray.remote(run_job).options(num_cpus=cpus, max_retries=retries, runtime_env={"env_vars": thread_env(cpus)})
     for job in todo:  # a non-shared worker resumes from what the driver has
         run_dir = Path(job["run_dir"])
         if run_dir.exists() and any(run_dir.iterdir()):
-            from hil.commands.sweep_job import pack
-
             job["archive"] = pack(run_dir)
     pending = {task.remote(job): job for job in todo}
     total, failed = len(todo), 0
