@@ -56,7 +56,7 @@ def test_a_bad_value_is_one_error_line_before_anything_starts(tmp_path, command,
     assert result.exit_code == 1
     lines = [ln for ln in result.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("Error: FoxgloveConfigError: "), result.output
-    assert "Traceback" not in result.output
+    assert isinstance(result.exception, SystemExit), "an expected error, not a crash"
     assert not (tmp_path / "d").exists() and not (tmp_path / "r").exists()
 
 
