@@ -129,21 +129,54 @@ def sweep_command(scenarios: tuple[str, ...], seeds: int, first_seed: int, episo
                           + "; ".join(f"{r['run_dir']}: {r['status']}" for r in failed[:3]))
 
 
+def next_job(queue: list[dict[str, Any]], after: dict[str, Any] | None, running: list[dict[str, Any]]) -> dict[str, Any]:
+    """Take from ``queue`` the job a free worker should run next.
+
+    A worker keeps its traced and compiled programs from one campaign to the next, and campaigns of
+    one scenario variant (same TOML) reuse them: the worker that just ran ``after`` gets another of
+    its variant when there is one; otherwise the variant with the most jobs left that no running
+    worker is on (so that each variant is traced by as few workers as possible).
+    """
+    if after is not None:
+        for i, job in enumerate(queue):
+            if job["scenario_toml"] == after["scenario_toml"]:
+                return queue.pop(i)
+    busy = {job["scenario_toml"] for job in running}
+    left: dict[str, int] = {}
+    for job in queue:
+        left[job["scenario_toml"]] = left.get(job["scenario_toml"], 0) + 1
+    best = max(left, key=lambda key: (key not in busy, left[key]))
+    return queue.pop(next(i for i, job in enumerate(queue) if job["scenario_toml"] == best))
+
+
 def _run_all(ray: Any, todo: list[dict[str, Any]], results: dict[str, tuple[dict[str, Any] | None, str]],
              cpus: int, retries: int, console: Console, start: float) -> None:
-    """Submit every job, collect each as it ends, and show the progress."""
-    task = ray.remote(run_job).options(num_cpus=cpus, max_retries=retries, runtime_env={"env_vars": thread_env(cpus)})
+    """Run the jobs with one in flight per free slot of the cluster, and show the progress."""
+    task = ray.remote(num_cpus=cpus, max_retries=retries, runtime_env={"env_vars": thread_env(cpus)})(run_job)
     for job in todo:  # a non-shared worker resumes from what the driver has
         run_dir = Path(job["run_dir"])
         if run_dir.exists() and any(run_dir.iterdir()):
             job["archive"] = pack(run_dir)
-    pending = {task.remote(job): job for job in todo}
+    # Submitting one job per free slot, not all at once, lets the driver choose what a freed worker
+    # runs next (next_job); Ray hands a new task to the idle worker.
+    slots = max(1, int(ray.cluster_resources().get("CPU", 1)) // cpus)
+    queue = list(todo)
+    pending: dict[Any, dict[str, Any]] = {}
+
+    def submit(after: dict[str, Any] | None) -> None:
+        job = next_job(queue, after, list(pending.values()))
+        pending[task.remote({**job, "cpus": cpus})] = job
+
+    while queue and len(pending) < slots:
+        submit(None)
     total, failed = len(todo), 0
     with Live(console=console, transient=False, auto_refresh=False) as live:
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
             for ref in ready:
                 job = pending.pop(ref)
+                if queue:
+                    submit(job)
                 try:
                     result = ray.get(ref)
                 except Exception as exc:  # a campaign's own error, or its worker died past the retries
@@ -153,12 +186,13 @@ def _run_all(ray: Any, todo: list[dict[str, Any]], results: dict[str, tuple[dict
                 if result["archive"] is not None:
                     unpack(result["archive"], Path(job["run_dir"]))
                 results[job["run_dir"]] = (result["summary"], "done")
-            done = total - len(pending) - failed
+            done = total - len(pending) - len(queue) - failed
             running = sum((Path(j["run_dir"]) / WORKER_FILE).exists() for j in pending.values())
             elapsed = time.monotonic() - start
-            eta = f"{elapsed / (done + failed) * len(pending):.0f} s" if done + failed else "-"
+            waiting = len(queue) + len(pending) - running
+            eta = f"{elapsed / (done + failed) * (len(pending) + len(queue)):.0f} s" if done + failed else "-"
             live.update(f"campaigns: {done} done, {running} running, {failed} failed, "
-                        f"{len(pending) - running} waiting of {total}; elapsed {elapsed:.0f} s, ETA {eta}", refresh=True)
+                        f"{waiting} waiting of {total}; elapsed {elapsed:.0f} s, ETA {eta}", refresh=True)
 
 
 def _table(groups: list[dict[str, Any]]) -> Table:

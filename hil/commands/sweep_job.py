@@ -10,6 +10,7 @@ job's archive of what the driver already has) and returns the directory as a zip
 from __future__ import annotations
 
 import asyncio
+import fcntl
 import io
 import json
 import os
@@ -34,6 +35,45 @@ def thread_env(cpus: int) -> dict[str, str]:
     return env
 
 
+CPU_LOCKS = Path(tempfile.gettempdir()) / "mullaya-hil-cpus"
+"""One lock file per CPU of a node; a sweep worker holds the locks of the CPUs it is pinned to."""
+
+_HELD: list[int] = []  # the lock files' descriptors, open for as long as this worker lives
+
+
+def pin_to_free_cpus(cpus: int, lock_dir: Path = CPU_LOCKS) -> list[int]:
+    """Pin this process to ``cpus`` of its CPUs that no other sweep worker on this node holds.
+
+    Ray counts CPUs but does not assign particular ones. Unpinned, each campaign's XLA runtime
+    sizes its thread pools to the whole machine, and N single-CPU campaigns on N cores then spend
+    a quarter of their time in the kernel switching between each other's threads. The locks
+    (``flock``, released by the kernel when the process ends) keep two workers off one CPU; a
+    worker pinned once stays so. Returns the CPUs pinned to, or ``[]`` (left unpinned) where the
+    platform cannot pin or too few are free.
+    """
+    if _HELD or not hasattr(os, "sched_setaffinity"):  # pinned already, or the platform cannot
+        return sorted(os.sched_getaffinity(0)) if _HELD else []
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    held: list[tuple[int, int]] = []
+    for cpu in sorted(os.sched_getaffinity(0)):
+        fd = os.open(lock_dir / f"cpu-{cpu}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        held.append((cpu, fd))
+        if len(held) == cpus:
+            break
+    if len(held) < cpus:
+        for _, fd in held:
+            os.close(fd)
+        return []
+    _HELD.extend(fd for _, fd in held)
+    os.sched_setaffinity(0, [cpu for cpu, _ in held])
+    return [cpu for cpu, _ in held]
+
+
 def pack(run_dir: Path) -> bytes:
     """A run directory as zip bytes."""
     buf = io.BytesIO()
@@ -52,7 +92,13 @@ def unpack(archive: bytes, run_dir: Path) -> None:
 
 
 def run_job(job: dict[str, Any]) -> dict[str, Any]:
-    """Run (or resume) one campaign; ``{"summary": ..., "archive": bytes | None, "host": ...}``."""
+    """Run (or resume) one campaign; ``{"summary": ..., "archive": bytes | None, "host": ...}``.
+
+    A worker pins itself at its first job, before the campaign first imports JAX (whose thread
+    pools are sized once, from the CPUs the process may use), and keeps those CPUs, and the
+    programs JAX traced and compiled, for the campaigns it runs after.
+    """
+    pin_to_free_cpus(job.get("cpus", 1))
     shared = Path(job["marker"]).exists()
     if shared:
         return _run_in(Path(job["run_dir"]), job, shared=True)
