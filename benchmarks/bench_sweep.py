@@ -2,8 +2,9 @@
 
 Both halves run the same campaigns (scenarios x seeds, the same ``--set`` overrides) in fresh
 folders under ``--out``: first ``hil campaign`` for each in turn, then one ``hil sweep`` with one CPU
-per campaign. The ratio is sweep wall time over sequential wall time; on N cores it approaches 1/N
-when the campaigns are alike. Run:
+per campaign. The ratio is sweep wall time over sequential wall time. It stays above 1/N on N
+cores: a campaign run alone already uses more than one core, and unequal campaigns leave workers
+idle at the end (docs/sweeps.md, "Measured"). Run:
 
     python benchmarks/bench_sweep.py [--scenarios waypoint depth] [--seeds 2] [--episodes 3]
         [--set training.duration_s=6 ...] [--out runs/bench-sweep]
