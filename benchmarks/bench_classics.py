@@ -38,7 +38,7 @@ def run_one(system: str, seed: int, trials: int, init_std: float, variant: str) 
     from _swingup import solve
 
     def report(rec: Any, elapsed: float) -> None:  # progress on stderr (the parent's --logs)
-        print(f"trial {rec.trial}: predicted {rec.opt.value:.2f}, actual {rec.episode_cost:.2f}, "
+        print(f"trial {rec.trial}: predicted {rec.opt.initial_value:.2f} -> {rec.opt.value:.2f}, actual {rec.episode_cost:.2f}, "
               f"{rec.opt.n_evals} evals, stages {rec.opt.stages}, start {rec.opt.restart} [{elapsed:.0f} s]",
               file=sys.stderr, flush=True)
 

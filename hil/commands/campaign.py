@@ -289,3 +289,8 @@ def train_command(run_dir: Path, envelope_file: Path | None, as_json: bool) -> N
     click.echo(f"  predicted cost {report.predicted_cost:.2f} +/- {report.predicted_cost_std:.2f}, "
                f"breach probability {report.breach_probability:.3f}{' (refused)' if report.refused else ''}")
     click.echo(f"  fit {report.fit_seconds:.1f} s, optimisation {report.optimise_seconds:.1f} s, total {report.total_seconds:.1f} s")
+    for check in report.calibration:
+        click.echo(f"  held out {check['name']}: predicted {check['predicted']:.2f} +/- {check['predicted_std']:.2f}, "
+                   f"flown {check['flown']:.2f} (z {check['z']:+.1f})")
+    trouble = {k: v for k, v in report.numerics.items() if v}
+    click.echo("  numerics: " + (", ".join(f"{k} {v}" for k, v in trouble.items()) if trouble else "no retries or substitutes"))

@@ -23,7 +23,7 @@ from hil.learning.controllers import (
     PerturbedPolicyController,
     PolicyController,
 )
-from hil.learning.dataset import episode_data, flown_cost, measurement_noise, run_dataset
+from hil.learning.dataset import EpisodeData, episode_data, flown_cost, measurement_noise, run_dataset
 from hil.learning.runstate import (
     RunState,
     best_flown,
@@ -33,6 +33,7 @@ from hil.learning.runstate import (
 )
 from hil.learning.spec import LearningSpec
 from hil.learning.train import (
+    HeldOutDive,
     TrainReport,
     load_hyper,
     load_params,
@@ -48,6 +49,9 @@ EXPLORATION = ("random", "pid-perturbed")
 
 PID_MODEL_HORIZONS = 2
 """Training horizons of the PID baseline dive's start that enter the dynamics model."""
+
+HELD_OUT_DIVES = 3
+"""The latest policy dives each training predicts without their transitions (its calibration check)."""
 
 
 class Flyer(Protocol):
@@ -206,6 +210,7 @@ class Campaign:
     async def _train(self, iteration: int) -> TrainReport | None:
         self.hooks.on_stage(f"training policy {iteration}")
         data, infos = run_dataset(sorted(self.state.root.glob("episodes/*.mcap")), self.spec)
+        held_out = self._held_out(infos)
         starts = np.array([i.states[0] for i in infos if len(i.states)])
         pid_log = self.state.path("tests", "pid.mcap")
         pid_head = run_dataset([pid_log], self.spec, head=PID_MODEL_HORIZONS * self.spec.horizon) if pid_log.exists() else None
@@ -241,6 +246,7 @@ class Campaign:
                 previous_params=load_params(previous) if previous.exists() else None,
                 previous_hyper=load_hyper(previous_gp) if previous_gp.exists() else None,
                 obs_noise=measurement_noise(infos) if self.recipe.policy_noise else None, imitate=imitate,
+                held_out=held_out,
             )  # fmt: skip
         except NumericalError as exc:
             # A numerical failure loses nothing: it is recorded as a refused training (no policy),
@@ -271,6 +277,25 @@ class Campaign:
         self.state.trainings.append(doc)
         self.state.save()
         return report
+
+    def _held_out(self, infos: list[EpisodeData]) -> tuple[HeldOutDive, ...]:
+        """The last HELD_OUT_DIVES learning dives a policy flew, for the calibration check: their
+        rows in the training data (the learning dives come first, in log order) and the policy."""
+        rows_of, start = {}, 0
+        for info in infos:
+            rows_of[info.path.name] = (np.arange(start, start + info.transitions), info)
+            start += info.transitions
+        iteration_of = {t["policy_hash"]: t["iteration"] for t in self.state.trainings if t.get("policy_hash")}
+        dives = []
+        for ep in self.state.episodes:
+            name = Path(ep["log"]).name
+            params = self.state.root / "policies" / f"params-{iteration_of.get(ep.get('policy_hash'), -1):03d}.npz"
+            if name not in rows_of or ep.get("cost") is None or not params.exists():
+                continue
+            rows, info = rows_of[name]
+            if len(rows) and len(info.states):
+                dives.append(HeldOutDive(name, rows, load_params(params), info.states[0], float(ep["cost"])))
+        return tuple(dives[-HELD_OUT_DIVES:])
 
     async def _fly(self, controller: Controller, phase: str, path: Path, *, seed: int, label: str,
                    policy_hash: str | None = None, predicted_cost: float | None = None) -> EpisodeResult:

@@ -17,9 +17,11 @@ from threadpoolctl import threadpool_limits
 
 from hil.learning.spec import BreachLimit, LearningSpec
 from hil.scenario.recipe import Recipe
+from hil.pilco.calibration import predict_held_out
 from hil.pilco.config import PilcoConfig
 from hil.pilco.dataset import Dataset
-from hil.pilco.gp import GPFitConfig, GPHyperparameters, GPModel, fit_gp, full_posterior
+from hil.pilco.errors import NumericalError
+from hil.pilco.gp import GPFitConfig, GPHyperparameters, full_posterior
 from hil.pilco.learner import PilcoLearner
 from hil.pilco.posterior import predict_np
 
@@ -56,6 +58,13 @@ class TrainReport:
     notes: list[str] = field(default_factory=list)
     policy_input_noise_sd: dict[str, float] = field(default_factory=dict)
     """Std of the measurement noise on each state the policy acts on, as given to the rollouts (units of the state)."""
+    calibration: list[dict[str, Any]] = field(default_factory=list)
+    """Per held-out policy dive: the cost this training's model predicts for it without its
+    transitions (``predicted`` +/- ``predicted_std``), the cost it flew and their z-score."""
+    numerics: dict[str, int] = field(default_factory=dict)
+    """Numerical trouble the training absorbed, as counts (``PilcoLearner.numerics``, over the first
+    and the penalised optimisation): GP fits retried, non-finite evidence and policy trial points
+    substituted, rollouts retried with covariance jitter. Non-zero counts are also in ``notes``."""
 
     def as_dict(self) -> dict[str, Any]:
         """For the report file and the campaign table."""
@@ -75,11 +84,25 @@ PENALISED_WEIGHT = 20.0
 """Per-step weight of the predicted breach probability in the re-optimisation after a predicted breach."""
 
 
+@dataclass(frozen=True)
+class HeldOutDive:
+    """A flown policy dive for the calibration check: its transitions' ``rows`` in the training
+    data, the ``params`` of the policy that flew it, its first state and the cost it flew."""
+
+    name: str
+    rows: np.ndarray
+    params: dict[str, np.ndarray]
+    start: np.ndarray
+    flown: float
+
+
 def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, recipe: Recipe, *, seed: int,
                  n_centres: int = 10, limits: list[BreachLimit] | None = None, limit_weight: float = 0.0,
-                 time_budget_s: float | None = None, obs_noise: np.ndarray | None = None) -> PilcoConfig:
+                 time_budget_s: float | None = None, obs_noise: np.ndarray | None = None,
+                 gp_restarts: int = 1) -> PilcoConfig:
     """The PILCO settings for a scenario (sparse above the scenario's limit; limits penalised if weighted;
-    ``obs_noise``: (D,) variance of the noise on the state the policy acts on)."""
+    ``obs_noise``: (D,) variance of the noise on the state the policy acts on; ``gp_restarts``: 0 when
+    the fit starts from the previous hyperparameters, already a good basin)."""
     return PilcoConfig(
         state_dim=spec.state_dim, action_dim=spec.action_dim, horizon=spec.horizon,
         u_max=np.ones(spec.action_dim), init_mean=init_mean, init_cov=init_cov,
@@ -92,7 +115,7 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         obs_noise=obs_noise, noise_gain_limit=NOISE_GAIN_LIMIT, policy_squash=spec.policy_squash,
         linear_mask=None if spec.policy_mask is None else np.array(spec.policy_mask, bool),
         revive_saturated=recipe.revive_saturated,
-        gp=GPFitConfig(restarts=1, sparse_threshold=spec.sparse_limit, n_inducing=min(spec.n_inducing, spec.sparse_limit), seed=seed),
+        gp=GPFitConfig(restarts=gp_restarts, sparse_threshold=spec.sparse_limit, n_inducing=min(spec.n_inducing, spec.sparse_limit), seed=seed),
     )  # fmt: skip
 
 
@@ -142,6 +165,7 @@ def train_policy(
     previous_hyper: GPHyperparameters | None = None,
     obs_noise: np.ndarray | None = None,
     imitate: tuple[np.ndarray, np.ndarray] | None = None,
+    held_out: tuple[HeldOutDive, ...] = (),
 ) -> tuple[PilcoLearner, TrainReport]:
     """Fit the GP on all transitions, optimise the policy (warm start), predict cost and breach risk.
 
@@ -158,6 +182,8 @@ def train_policy(
     (linear) policy starts from their least-squares fit instead of a random draw.
     ``recipe.revive_saturated``: before each optimisation, redraw the actions saturated on one side
     along the whole predicted rollout (``PilcoConfig.revive_saturated``).
+    ``held_out``: flown policy dives whose cost the fitted model predicts without their transitions
+    (``TrainReport.calibration``); one that fails numerically is left out with a note.
 
     Raises:
         DatasetError, NumericalError: from the PILCO library (too little data, numerical failure).
@@ -165,13 +191,15 @@ def train_policy(
     # Single-threaded BLAS: small matrices, and threads spin-waiting on a busy machine cost 100x.
     with threadpool_limits(limits=1, user_api="blas"):
         return _train_policy(spec, data, starts, recipe, seed=seed, previous_params=previous_params,
-                             previous_hyper=previous_hyper, obs_noise=obs_noise, imitate=imitate)
+                             previous_hyper=previous_hyper, obs_noise=obs_noise, imitate=imitate,
+                             held_out=held_out)
 
 
 def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.ndarray], starts: np.ndarray,
                   recipe: Recipe, *, seed: int, previous_params: dict[str, np.ndarray] | None,
                   previous_hyper: GPHyperparameters | None, obs_noise: np.ndarray | None,
-                  imitate: tuple[np.ndarray, np.ndarray] | None) -> tuple[PilcoLearner, TrainReport]:
+                  imitate: tuple[np.ndarray, np.ndarray] | None,
+                  held_out: tuple[HeldOutDive, ...]) -> tuple[PilcoLearner, TrainReport]:
     t_start = time.perf_counter()
     x, u, x_next = data
     notes: list[str] = []
@@ -179,13 +207,14 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
     budget = recipe.policy_seconds or None
     limits = spec.breach_limits(recipe.learn_pitch_limit_deg)
     breach_threshold, limit_penalty = recipe.breach_threshold, recipe.limit_penalty
+    warm = previous_hyper is not None and previous_hyper.lengthscales.shape == (spec.state_dim, spec.state_dim + spec.action_dim)
     learner = PilcoLearner(pilco_config(spec, mean0, cov0, recipe, seed=seed, limits=limits,
-                                        limit_weight=limit_penalty, time_budget_s=budget, obs_noise=obs_noise))
+                                        limit_weight=limit_penalty, time_budget_s=budget, obs_noise=obs_noise,
+                                        gp_restarts=0 if warm else 1))
     full = Dataset(spec.state_dim, spec.action_dim)
     full.add_transitions(x, u, x_next)
     learner.dataset = full
-    warm = previous_hyper is not None and previous_hyper.lengthscales.shape == (spec.state_dim, spec.state_dim + spec.action_dim)
-    model = _fit_warm(learner, previous_hyper) if warm else learner.fit_model()  # type: ignore[arg-type]
+    model = learner.fit_model(previous_hyper if warm else None)
     fit_s = time.perf_counter() - t_start
     # Held-out check: a random 10 % predicted by the GP conditioned on the other 90 % (at most
     # HELD_OUT_MAX_SUPPORT of them). The hyperparameters are those fitted on everything:
@@ -206,6 +235,13 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
             smse[name] = float(np.mean(err**2) / max(np.var(y[held, i]), 1e-12))
     else:
         notes.append("fewer than 50 transitions: no held-out check")
+    calibration = []
+    for dive in held_out:
+        try:
+            calibration.append(predict_held_out(learner, dive.rows, dive.params, dive.start, dive.flown,
+                                                dive.name).as_dict())
+        except NumericalError as exc:
+            notes.append(f"held-out prediction of {dive.name} failed: {exc}")
     if previous_params is not None:
         learner.params = {k: np.asarray(v, float) for k, v in previous_params.items()}
     elif imitate is not None:
@@ -240,6 +276,12 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         if refused:
             notes.append(f"still {p_breach:.3f} after the penalty: refused")
     opt_s = time.perf_counter() - t_opt
+    numerics = dict(learner.numerics)
+    if penalised:
+        for key, count in penalised_learner.numerics.items():
+            numerics[key] = numerics.get(key, 0) + count
+    if any(numerics.values()):
+        notes.append("numerical trouble absorbed: " + ", ".join(f"{k} {v}" for k, v in numerics.items() if v))
     cost_mean = float(np.sum(predicted["cost_mean"]))
     cost_std = float(math.sqrt(max(float(np.sum(predicted["cost_var"])), 0.0)))
     report = TrainReport(
@@ -249,17 +291,10 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         optimiser_message=res.message, policy_evals=res.n_evals, objective_start=res.initial_value,
         objective_end=res.value, penalised=penalised, refused=refused, notes=notes,
         policy_input_noise_sd={} if obs_noise is None else
-        {n: float(math.sqrt(v)) for n, v in zip(spec.state_names, obs_noise)},
+        {n: float(math.sqrt(v)) for n, v in zip(spec.state_names, obs_noise)}, numerics=numerics,
+        calibration=calibration,
     )  # fmt: skip
     return learner, report
-
-
-def _fit_warm(learner: PilcoLearner, init: GPHyperparameters) -> GPModel:
-    """Fit from the previous hyperparameters without restarts (they are already a good basin)."""
-    x, y = learner.dataset.model_data(learner.spec.angle_indices, learner.spec.dynamics_inputs)
-    config = GPFitConfig(**{**learner.config.gp.__dict__, "restarts": 0})
-    learner.model = fit_gp(x, y, config=config, init=init)
-    return learner.model
 
 
 def save_hyper(path: Path, hyper: GPHyperparameters) -> None:

@@ -155,8 +155,9 @@ class PilcoLearner:
         self.dataset.add_episode(s, a)
         return s, a
 
-    def fit_model(self) -> GPModel:
-        """Fit the dynamics GP to the dataset (warm start from the previous fit).
+    def fit_model(self, init: GPHyperparameters | None = None) -> GPModel:
+        """Fit the dynamics GP to the dataset, from ``init`` (default: the previous fit's
+        hyperparameters, if any).
 
         A numerical failure is retried (counted in ``numerics["gp_fit_retries"]``): from the
         heuristic start instead of the warm start, then with a 100 times higher noise floor, then
@@ -166,7 +167,8 @@ class PilcoLearner:
             NumericalError: every retry failed too.
         """
         x, y = self.dataset.model_data(self.spec.angle_indices, self.spec.dynamics_index)
-        init = self.model.hyper if self.model is not None else None
+        if init is None and self.model is not None:
+            init = self.model.hyper
         last: NumericalError | None = None
         for gp_config, start in self._fit_attempts(init, len(x)):
             try:
@@ -194,8 +196,11 @@ class PilcoLearner:
     def _posterior(self) -> GPPosterior:
         if self.model is None:
             raise ConfigError("fit_model() must be called before the policy can be evaluated")
-        post = self.model.posterior
-        if self.model.kind == "fitc":  # a fixed number of inducing points: the shape never changes
+        return self.rollout_posterior(self.model.posterior, self.model.kind)
+
+    def rollout_posterior(self, post: GPPosterior, kind: str) -> GPPosterior:
+        """``post`` in the shape the compiled rollouts take (a full GP padded to the capacity)."""
+        if kind == "fitc":  # a fixed number of inducing points: the shape never changes
             return post
         n, capacity = int(np.shape(post.support)[0]), self.config.capacity()
         # one padded shape for the whole full-GP phase: zero weights on the padding change no prediction

@@ -4,8 +4,10 @@ off the saturating cost's plateau, L-BFGS-B per stage, and retries after a non-f
 The saturating cost is flat far from its target: a policy whose predicted states all stay far
 away has an expected return at the cost's ceiling and a gradient of about zero, so L-BFGS-B stops
 after a few evaluations wherever it starts. A wider cost (weights / w^2) still has a slope there.
-On such a plateau the candidates are ranked, and first optimised, under the widened cost; the true
-cost then refines the widest stage's result. Every stage keeps the best point it saw.
+On such a plateau two searches run: one under the true cost from the candidate it ranks first, one
+through the widened costs (the true cost last) from the candidate the widest cost ranks first; the
+better under the true cost is kept. Neither alone is safe: the widened cost leads off a flat start,
+but where the true cost still has a slope it trades the true objective for another.
 """
 
 from __future__ import annotations
@@ -116,26 +118,42 @@ def _search(
     values = _returns(policy, flats, post, spec, arr)
     if not np.isfinite(values).any():
         raise NonFiniteError("the expected return of every candidate is not finite")
-    plateau = on_plateau(float(np.min(values)), spec, settings.plateau_cost)
-    stages = (*(settings.plateau_widths if plateau else ()), 1.0)
-    # on the plateau the true cost cannot rank the candidates: the widest stage's cost does
-    ranking = values if stages[0] == 1.0 else _returns(policy, flats, post, spec, widened(arr, stages[0]))
-    pick = int(np.argmin(np.where(np.isfinite(values), ranking, np.inf)))
-    x = flats[pick]
-    evals = rejected = 0
-    res: PolicyOptResult | None = None
-    for k, width in enumerate(stages):
-        budget = None
-        if settings.time_budget is not None:
-            left = settings.time_budget - (time.perf_counter() - t0)
-            budget = max(left / (len(stages) - k), 0.25 * settings.time_budget / len(stages))
-        stage_arr = arr if width == 1.0 else widened(arr, width)
-        # the stages share the iterations: a search off the plateau costs what a plain one does
-        res = optimise_policy(policy, policy.unflatten(x), post, spec, stage_arr,
-                              maxiter=max(settings.maxiter // len(stages), 1), time_budget=budget, bounds=bounds)
-        x = policy.flatten(res.params)
-        evals, rejected = evals + res.n_evals, rejected + res.n_rejected
-    assert res is not None
+    finite = np.isfinite(values)
+    pick = int(np.argmin(np.where(finite, values, np.inf)))
+    plateau = on_plateau(float(values[pick]), spec, settings.plateau_cost) and bool(settings.plateau_widths)
+    share = 0.5 if plateau else 1.0
+    res = _stage(policy, flats[pick], post, spec, arr, settings, bounds, t0, settings.maxiter, share=share)
+    evals, rejected, stages, start = res.n_evals, res.n_rejected, (1.0,), pick
+    if plateau:
+        # A second search through the wider costs, the true cost last, from the candidate the
+        # widest cost ranks first; the better end under the true cost is kept. Either can win:
+        # widening leads off a flat start (the narrow-start pendulum), but trades the true
+        # objective for another where the true cost still has a slope (the cart-pole's swing).
+        ranking = _returns(policy, flats, post, spec, widened(arr, settings.plateau_widths[0]))
+        wide_pick = int(np.argmin(np.where(finite, ranking, np.inf)))
+        wide_stages = (*settings.plateau_widths, 1.0)
+        x, wide = flats[wide_pick], None
+        for k, width in enumerate(wide_stages):
+            stage_arr = arr if width == 1.0 else widened(arr, width)
+            wide = _stage(policy, x, post, spec, stage_arr, settings, bounds, t0,
+                          max(settings.maxiter // len(wide_stages), 1), share=1.0 / (len(wide_stages) - k))
+            x = policy.flatten(wide.params)
+            evals, rejected = evals + wide.n_evals, rejected + wide.n_rejected
+        assert wide is not None
+        if wide.value < res.value:
+            res, stages, start = wide, wide_stages, wide_pick
     initial = float(values[0]) if np.isfinite(values[0]) else float(values[pick])
     return PolicyOptResult(res.params, res.value, initial, evals, rejected, time.perf_counter() - t0, res.message,
-                           restart=pick, stages=stages)
+                           restart=start, stages=stages)
+
+
+def _stage(policy: Policy, x: np.ndarray, post: GPPosterior, spec: RolloutSpec, arr: LoopArrays,
+           settings: SearchSettings, bounds: tuple[np.ndarray, np.ndarray] | None, t0: float, maxiter: int,
+           *, share: float) -> PolicyOptResult:
+    """One L-BFGS-B run from ``x``, with ``share`` of what is left of the time budget."""
+    budget = None
+    if settings.time_budget is not None:
+        left = settings.time_budget - (time.perf_counter() - t0)
+        budget = max(left * share, 0.25 * settings.time_budget * share)
+    return optimise_policy(policy, policy.unflatten(x), post, spec, arr, maxiter=maxiter, time_budget=budget,
+                           bounds=bounds)

@@ -74,6 +74,10 @@ def test_campaign_runs_and_resumes(tmp_path: Path) -> None:
     assert len(again["episodes"]) == 3
     assert (run / "policies" / "policy-002.json").exists() or again["episodes"][2]["controller"] == "random"
     assert (run / "policies" / "policy-001.json").exists(), "every policy tried is kept"
+    # The second training predicts policy 1's dive without that dive's transitions (calibration).
+    (check,) = json.loads((run / "reports" / "train-002.json").read_text())["calibration"]
+    assert check["name"] == "001-policy.mcap" and check["flown"] == policy_row["cost"]
+    assert check["predicted_std"] > 0 and check["z"] == (check["flown"] - check["predicted"]) / check["predicted_std"]
 
 
 def test_hil_train_reports_on_a_run(tmp_path: Path) -> None:
@@ -84,6 +88,7 @@ def test_hil_train_reports_on_a_run(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     assert "000-random.mcap: 19 transitions" in result.output
     assert "predicted cost" in result.output and "held-out SMSE" in result.output
+    assert "numerics: no retries or substitutes" in result.output
     assert (run / "reports" / "train-001.json").exists()
     again = CliRunner().invoke(main, ["train", str(run), "--json"])
     assert again.exit_code == 0, again.output

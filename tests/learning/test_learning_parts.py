@@ -415,6 +415,36 @@ def test_a_predicted_breach_re_optimises_with_a_heavier_penalty_then_refuses(exp
         assert report.policy_evals > 0 and np.isfinite(report.objective_start) and np.isfinite(report.objective_end)
 
 
+def test_a_gp_fit_that_fails_numerically_is_retried_and_counted_in_the_report(explore_log: Path, spec, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The first fit (and the warm one) raises as a non-PD Gram matrix would; the retry succeeds."""
+    import hil.pilco.learner as learner_module
+    from hil.learning.train import train_policy
+    from hil.pilco.errors import NotPositiveDefiniteError
+
+    data, infos = run_dataset([explore_log], spec)
+    starts = np.array([i.states[0] for i in infos])
+    real, calls = learner_module.fit_gp, []
+
+    def flaky(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(kwargs.get("init"))
+        if len(calls) == 1:
+            raise NotPositiveDefiniteError("injected: Gram matrix not positive definite")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(learner_module, "fit_gp", flaky)
+    _, first = train_policy(spec, data, starts, Recipe(policy_iterations=2, policy_seconds=0.0), seed=3)
+    assert first.numerics["gp_fit_retries"] == 1 and len(calls) == 2
+    assert any("gp_fit_retries 1" in note for note in first.notes), first.notes
+    # a warm start that fails is retried from the heuristic start, not lost
+    calls.clear()
+    warm = learner_module.GPHyperparameters(np.ones((spec.state_dim, spec.state_dim + spec.action_dim)),
+                                            np.ones(spec.state_dim), 1e-2 * np.ones(spec.state_dim))
+    _, second = train_policy(spec, data, starts, Recipe(policy_iterations=2, policy_seconds=0.0), seed=3,
+                             previous_hyper=warm)
+    assert second.numerics["gp_fit_retries"] == 1 and calls[0] is warm and calls[1] is None
+    assert np.isfinite(second.predicted_cost)
+
+
 def test_perturbed_pid_exploration_stays_near_the_pid_and_excites_every_actuator(tmp_path: Path) -> None:
     """``--explore pid``: the depth PID on the training course, plus noise that does not follow the state."""
     sc = load_scenario("depth")

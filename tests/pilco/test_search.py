@@ -42,6 +42,20 @@ def test_a_wider_cost_leads_off_the_plateau_where_the_true_cost_is_flat() -> Non
     np.testing.assert_allclose(widened.expected_return()[0], res.value)
 
 
+def test_on_the_plateau_both_searches_run_and_the_better_under_the_true_cost_wins() -> None:
+    """A high cost that still has a slope (the plateau level set below it): the true-cost search
+    and the widened one both run; whichever is kept, none is worse than the true-cost search alone."""
+    def learner(**kw):  # noqa: ANN003, ANN202
+        out = PilcoLearner(_config(policy_restarts=0, **kw), dataset=_random_dataset(PointMass(2), 3, 40))
+        out.fit_model()
+        return out
+
+    alone = learner(plateau_cost=None).improve_policy()
+    both = learner(plateau_cost=0.01, plateau_widths=(20.0,)).improve_policy()
+    assert alone.stages == (1.0,)
+    assert both.value <= alone.value + 1e-9 and both.n_evals > alone.n_evals
+
+
 def test_screening_in_one_batch_equals_single_evaluations() -> None:
     learner = PilcoLearner(replace(_config(), policy_kind="rbf", n_centres=4),
                            dataset=_random_dataset(PointMass(1), 2, 30))
