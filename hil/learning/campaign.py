@@ -288,6 +288,8 @@ class Campaign:
         iteration_of = {t["policy_hash"]: t["iteration"] for t in self.state.trainings if t.get("policy_hash")}
         dives = []
         for ep in self.state.episodes:
+            if ep.get("controller") != "policy":  # exploration, or a policy flown with perturbations
+                continue
             name = Path(ep["log"]).name
             params = self.state.root / "policies" / f"params-{iteration_of.get(ep.get('policy_hash'), -1):03d}.npz"
             if name not in rows_of or ep.get("cost") is None or not params.exists():
