@@ -68,7 +68,7 @@ def test_command_round_trips(cmd: ActuatorCommand) -> None:
     name, signals = CODEC.decode(CODEC.command_frame(cmd, counter=3))
     assert name == "MLY_ACT_CMD" and signals["Counter"] == 3
     back = CODEC.decode_command(signals)
-    assert back.propeller_rpm == pytest.approx(cmd.propeller_rpm, abs=0.05)
+    assert back.propeller_rpm == pytest.approx(cmd.propeller_rpm, abs=0.05 + 1e-9)  # half the 0.1 rpm step
     assert back.rudder_rad == pytest.approx(cmd.rudder_rad, abs=0.5e-4 + 1e-9)
     assert back.elevator_rad == pytest.approx(cmd.elevator_rad, abs=0.5e-4 + 1e-9)
 
