@@ -160,8 +160,13 @@ def test_stock_ground_station_sees_a_submarine(mavproxy: list[str], tmp_path: Pa
     try:
         assert gcs.stdin is not None
         output.wait_for(lambda t: "Detected vehicle 1:1" in t, 60.0, "vehicle detected")
-        gcs.stdin.write("status HEARTBEAT\nstatus ATTITUDE\nstatus SCALED_PRESSURE\narm throttle\n")
+        gcs.stdin.write("status HEARTBEAT\narm throttle\n")
         gcs.stdin.flush()
+        deadline = time.monotonic() + 20.0
+        while not ("ATTITUDE {" in output.text and "SCALED_PRESSURE {" in output.text) and time.monotonic() < deadline:
+            gcs.stdin.write("status ATTITUDE\nstatus SCALED_PRESSURE\n")  # each prints only a message already received
+            gcs.stdin.flush()
+            time.sleep(0.5)
         output.wait_for(lambda t: "COMPONENT_ARM_DISARM: ACCEPTED" in t and "SCALED_PRESSURE {" in t, 20.0, "arm answer")
         deadline = time.monotonic() + 20.0
         while not _armed_on_deadman(output.text) and time.monotonic() < deadline:
