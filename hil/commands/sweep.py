@@ -11,6 +11,7 @@ import json
 import os
 import secrets
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -142,9 +143,7 @@ def next_job(queue: list[dict[str, Any]], after: dict[str, Any] | None, running:
             if job["scenario_toml"] == after["scenario_toml"]:
                 return queue.pop(i)
     busy = {job["scenario_toml"] for job in running}
-    left: dict[str, int] = {}
-    for job in queue:
-        left[job["scenario_toml"]] = left.get(job["scenario_toml"], 0) + 1
+    left = Counter(job["scenario_toml"] for job in queue)
     best = max(left, key=lambda key: (key not in busy, left[key]))
     return queue.pop(next(i for i, job in enumerate(queue) if job["scenario_toml"] == best))
 

@@ -14,11 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from hil.pilco.errors import ConfigError
-from hil.pilco.gp import full_posterior
 from hil.pilco.learner import PilcoLearner
 from hil.pilco.optimise import predict_trajectory
 from hil.pilco.policy import Params
-from hil.pilco.sparse import fitc_posterior
 
 
 @dataclass(frozen=True)
@@ -59,11 +57,7 @@ def predict_held_out(learner: PilcoLearner, rows: np.ndarray, params: Params, in
     keep[np.asarray(rows, int)] = False
     if not keep.any():
         raise ConfigError("a held-out episode must leave some transitions to condition on")
-    h = model.hyper
-    if model.kind == "fitc":  # the same inducing inputs, conditioned on the other transitions
-        post = fitc_posterior(h.lengthscales, h.signal_var, h.noise_var, x[keep], y[keep], np.asarray(model.posterior.support))
-    else:
-        post = full_posterior(h, x[keep], y[keep])
+    post = model.conditioned_on(x[keep], y[keep])
     arrays = learner.arrays._replace(init_mean=np.asarray(init_mean, float))
     out = predict_trajectory(learner.policy, params, learner.rollout_posterior(post, model.kind), learner.spec, arrays)
     return HeldOutPrediction(name, float(np.sum(out["cost_mean"])),

@@ -89,6 +89,27 @@ class GPModel:
         """Latent mean and variance (N, E) at deterministic inputs x (N, D)."""
         return predict_np(self.posterior, x)
 
+    def conditioned_on(self, x: np.ndarray, y: np.ndarray) -> GPPosterior:
+        """The posterior of these hyperparameters (and, for FITC, these inducing inputs) on other
+        data (x, y): the same model kind and shapes, conditioned on what is given.
+
+        Raises:
+            NotPositiveDefiniteError: a matrix is not positive definite even with jitter.
+        """
+        return conditioned_posterior(self.hyper, x, y, self.posterior.support if self.kind == "fitc" else None)
+
+
+def conditioned_posterior(hyper: GPHyperparameters, x: np.ndarray, y: np.ndarray,
+                          inducing: np.ndarray | None = None) -> GPPosterior:
+    """FITC on ``inducing`` inputs when given, else the exact posterior.
+
+    Raises:
+        NotPositiveDefiniteError: a matrix is not positive definite even with jitter.
+    """
+    if inducing is None:
+        return full_posterior(hyper, x, y)
+    return fitc_posterior(hyper.lengthscales, hyper.signal_var, hyper.noise_var, x, y, np.asarray(inducing))
+
 
 def full_posterior(hyper: GPHyperparameters, x: np.ndarray, y: np.ndarray) -> GPPosterior:
     """Exact posterior: ``beta = (K + sn2 I)^-1 y``, ``inv_k = (K + sn2 I)^-1`` via Cholesky.
@@ -218,7 +239,6 @@ def _fit_gp(x: np.ndarray, y: np.ndarray, cfg: GPFitConfig, init: GPHyperparamet
         ls[a], sf2[a], sn2[a] = np.asarray(l_a), float(s_a), float(n_a)
 
     hyper = GPHyperparameters(ls, sf2 * scale**2, sn2 * scale**2)
-    post = (fitc_posterior(hyper.lengthscales, hyper.signal_var, hyper.noise_var, x, y, z) if sparse
-            else full_posterior(hyper, x, y))
+    post = conditioned_posterior(hyper, x, y, z)
     return GPModel(hyper, post, "fitc" if sparse else "full", x, y, restart_values, time.perf_counter() - t0,
                    n_nonfinite)

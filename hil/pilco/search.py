@@ -116,9 +116,9 @@ def _search(
     t0: float,
 ) -> PolicyOptResult:
     values = _returns(policy, flats, post, spec, arr)
-    if not np.isfinite(values).any():
-        raise NonFiniteError("the expected return of every candidate is not finite")
     finite = np.isfinite(values)
+    if not finite.any():
+        raise NonFiniteError("the expected return of every candidate is not finite")
     pick = int(np.argmin(np.where(finite, values, np.inf)))
     plateau = on_plateau(float(values[pick]), spec, settings.plateau_cost) and bool(settings.plateau_widths)
     share = 0.5 if plateau else 1.0
