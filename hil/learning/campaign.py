@@ -296,8 +296,10 @@ class Campaign:
                 continue
             rows, info = rows_of[name]
             if len(rows) and len(info.states):
-                dives.append(HeldOutDive(name, rows, load_params(params), info.states[0], float(ep["cost"])))
-        return tuple(dives[-HELD_OUT_DIVES:])
+                dives.append((name, rows, params, info.states[0], float(ep["cost"])))
+        # only the dives kept have their policy read
+        return tuple(HeldOutDive(name, rows, load_params(params), start_state, cost)
+                     for name, rows, params, start_state, cost in dives[-HELD_OUT_DIVES:])
 
     async def _fly(self, controller: Controller, phase: str, path: Path, *, seed: int, label: str,
                    policy_hash: str | None = None, predicted_cost: float | None = None) -> EpisodeResult:
