@@ -4,10 +4,11 @@ off the saturating cost's plateau, L-BFGS-B per stage, and retries after a non-f
 The saturating cost is flat far from its target: a policy whose predicted states all stay far
 away has an expected return at the cost's ceiling and a gradient of about zero, so L-BFGS-B stops
 after a few evaluations wherever it starts. A wider cost (weights / w^2) still has a slope there.
-On such a plateau two searches run: one under the true cost from the candidate it ranks first, one
-through the widened costs (the true cost last) from the candidate the widest cost ranks first; the
-better under the true cost is kept. Neither alone is safe: the widened cost leads off a flat start,
-but where the true cost still has a slope it trades the true objective for another.
+On such a plateau the search under the true cost runs first, from the candidate it ranks first;
+if it ends on the plateau too, a second search runs through the widened costs (the true cost last)
+from the candidate the widest cost ranks first, and the better under the true cost is kept. The
+widened cost leads off a flat start, but where the true cost still has a slope it trades the true
+objective for another.
 """
 
 from __future__ import annotations
@@ -124,11 +125,12 @@ def _search(
     share = 0.5 if plateau else 1.0
     res = _stage(policy, flats[pick], post, spec, arr, settings, bounds, t0, settings.maxiter, share=share)
     evals, rejected, stages, start = res.n_evals, res.n_rejected, (1.0,), pick
-    if plateau:
-        # A second search through the wider costs, the true cost last, from the candidate the
-        # widest cost ranks first; the better end under the true cost is kept. Either can win:
-        # widening leads off a flat start (the narrow-start pendulum), but trades the true
-        # objective for another where the true cost still has a slope (the cart-pole's swing).
+    if plateau and on_plateau(res.value, spec, settings.plateau_cost):
+        # The true cost found no way off the plateau: a second search through the wider costs, the
+        # true cost last, from the candidate the widest cost ranks first; the better end under the
+        # true cost is kept. Widening leads off a flat start (the narrow-start pendulum), but
+        # trades the true objective for another where the true cost still has a slope (the
+        # cart-pole's swing), so it runs only where the true cost could not move.
         ranking = _returns(policy, flats, post, spec, widened(arr, settings.plateau_widths[0]))
         wide_pick = int(np.argmin(np.where(finite, ranking, np.inf)))
         wide_stages = (*settings.plateau_widths, 1.0)

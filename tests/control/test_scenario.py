@@ -45,13 +45,13 @@ def test_waypoint_matches_the_paper() -> None:
     assert sc.duration_s("test") == 400.0 and sc.duration_s("train") == 12.0
     assert (sc.paper.pid, sc.paper.pilco, sc.paper.episodes) == (240.2, 113.8, 25)
     assert sc.envelope.max_heading_change_rad == pytest.approx(math.pi)
-    assert sc.policy.state_names == ("e_psi", "e_theta", "e_u") and sc.policy.sparse_gp_limit == 400 and sc.policy.inducing_points == 200
+    assert sc.policy.state_names == ("e_psi", "e_theta", "e_u") and sc.policy.sparse_gp_limit == 200 and sc.policy.inducing_points == 100
     assert sc.policy.actions == ("propeller_rpm", "elevator_rad", "rudder_rad")
 
 
 def test_depth_variants_match_the_paper() -> None:
     sc = load_scenario("depth")
-    assert sc.policy.state_names == ("e_psi", "e_theta", "e_u", "e_z") and sc.policy.sparse_gp_limit == 400
+    assert sc.policy.state_names == ("e_psi", "e_theta", "e_u", "e_z") and sc.policy.sparse_gp_limit == 200
     assert sc.targets("train") == ((40.0, 40.0, 5.0),)
     assert sc.targets("test") == ((30.0, 30.0, 5.0), (90.0, 100.0, 5.0))
     assert sc.kind == "depth" and sc.course.hold_depth_m == 5.0

@@ -56,6 +56,24 @@ def test_on_the_plateau_both_searches_run_and_the_better_under_the_true_cost_win
     assert both.value <= alone.value + 1e-9 and both.n_evals > alone.n_evals
 
 
+def test_a_true_cost_search_that_leaves_the_plateau_runs_alone() -> None:
+    """A start on the plateau whose true-cost search ends below it: the widened search, which would
+    double the evaluations, does not run."""
+    def learner(**kw):  # noqa: ANN003, ANN202
+        out = PilcoLearner(_config(policy_restarts=0, **kw), dataset=_random_dataset(PointMass(2), 3, 40))
+        out.fit_model()
+        return out
+
+    plain = learner(plateau_cost=None)
+    steps = float(np.sum(plain.spec.discount ** np.arange(plain.spec.horizon)))
+    alone = plain.improve_policy()
+    level = 0.5 * (alone.initial_value + alone.value) / steps  # the start above it, the end below
+    assert alone.value < level * steps < alone.initial_value
+    res = learner(plateau_cost=level, plateau_widths=(20.0,)).improve_policy()
+    assert res.stages == (1.0,) and res.n_evals == alone.n_evals
+    assert res.value == pytest.approx(alone.value)
+
+
 def test_screening_in_one_batch_equals_single_evaluations() -> None:
     learner = PilcoLearner(replace(_config(), policy_kind="rbf", n_centres=4),
                            dataset=_random_dataset(PointMass(1), 2, 30))
