@@ -30,6 +30,9 @@ def thread_env(cpus: int) -> dict[str, str]:
     on N cores do not fight over them."""
     n = str(max(1, cpus))
     env = {"OMP_NUM_THREADS": n, "OPENBLAS_NUM_THREADS": n, "MKL_NUM_THREADS": n}
+    # hil.pilco._jax's allocator settings, from the start: a Ray worker has threads (and their
+    # arenas) before it imports JAX, and a late one-arena limit would not reach XLA's threads
+    env |= {"MALLOC_ARENA_MAX": "1", "MALLOC_MMAP_MAX_": "0", "MALLOC_TRIM_THRESHOLD_": str(2**31 - 1)}
     if cpus <= 1:
         env["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false"
     return env
