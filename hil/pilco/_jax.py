@@ -77,4 +77,4 @@ def _enable_cache() -> None:
 
 _enable_cache()
 
-__all__ = ["jax", "jnp", "jsl", "compilation_cache_dir", "CACHE_ENV", "MALLOC_ENV"]
+__all__ = ["CACHE_ENV", "MALLOC_ENV", "compilation_cache_dir", "jax", "jnp", "jsl"]
