@@ -15,6 +15,7 @@ import io
 import json
 import os
 import socket
+import sys
 import tempfile
 import time
 import zipfile
@@ -33,9 +34,13 @@ def thread_env(cpus: int) -> dict[str, str]:
     # hil.pilco._jax's allocator settings, from the start: a Ray worker has threads (and their
     # arenas) before it imports JAX, and a late one-arena limit would not reach XLA's threads
     env |= {"MALLOC_ARENA_MAX": "1", "MALLOC_MMAP_MAX_": "0", "MALLOC_TRIM_THRESHOLD_": str(2**31 - 1)}
-    if cpus <= 1:
-        env["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false"
+    # No XLA_FLAGS here: they are part of JAX's compilation-cache key, and a pinned worker's XLA
+    # sizes its threads to its CPUs anyway, so it shares the compiled programs of `hil campaign`
+    # (run_job sets single-threaded XLA only for a worker it could not pin).
     return env
+
+
+SINGLE_THREAD_XLA = "--xla_cpu_multi_thread_eigen=false"
 
 
 CPU_LOCKS = Path(tempfile.gettempdir()) / "mullaya-hil-cpus"
@@ -101,7 +106,9 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
     pools are sized once, from the CPUs the process may use), and keeps those CPUs, and the
     programs JAX traced and compiled, for the campaigns it runs after.
     """
-    pin_to_free_cpus(job.get("cpus", 1))
+    cpus = job.get("cpus", 1)
+    if not pin_to_free_cpus(cpus) and cpus <= 1 and "jax" not in sys.modules:
+        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {SINGLE_THREAD_XLA}".strip()
     shared = Path(job["marker"]).exists()
     if shared:
         return _run_in(Path(job["run_dir"]), job, shared=True)
