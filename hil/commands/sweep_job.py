@@ -82,6 +82,15 @@ def pin_to_free_cpus(cpus: int, lock_dir: Path = CPU_LOCKS) -> list[int]:
     return [cpu for cpu, _ in held]
 
 
+def hold_to_cpus(cpus: int, lock_dir: Path = CPU_LOCKS) -> list[int]:
+    """:func:`pin_to_free_cpus`; a single-CPU worker left unpinned gets single-threaded XLA instead,
+    if JAX has not started yet (its flags are read once). Returns the CPUs pinned to, or ``[]``."""
+    pinned = pin_to_free_cpus(cpus, lock_dir)
+    if not pinned and cpus <= 1 and "jax" not in sys.modules:
+        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {SINGLE_THREAD_XLA}".strip()
+    return pinned
+
+
 def pack(run_dir: Path) -> bytes:
     """A run directory as zip bytes."""
     buf = io.BytesIO()
@@ -106,9 +115,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
     pools are sized once, from the CPUs the process may use), and keeps those CPUs, and the
     programs JAX traced and compiled, for the campaigns it runs after.
     """
-    cpus = job.get("cpus", 1)
-    if not pin_to_free_cpus(cpus) and cpus <= 1 and "jax" not in sys.modules:
-        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {SINGLE_THREAD_XLA}".strip()
+    hold_to_cpus(job.get("cpus", 1))
     shared = Path(job["marker"]).exists()
     if shared:
         return _run_in(Path(job["run_dir"]), job, shared=True)

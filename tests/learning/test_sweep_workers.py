@@ -70,6 +70,35 @@ def test_too_few_free_cpus_leaves_the_worker_unpinned(tmp_path):
         holder.wait()
 
 
+PIN_AND_SHOW_XLA = textwrap.dedent("""
+    import json, os, sys
+    from pathlib import Path
+    from hil.commands.sweep_job import hold_to_cpus
+    pinned = hold_to_cpus(1, Path(sys.argv[1]))
+    print(json.dumps([pinned, os.environ.get("XLA_FLAGS", ""), "jax" in sys.modules]))
+""")
+
+
+@needs_affinity
+def test_a_pinned_worker_keeps_the_plain_xla_flags_and_an_unpinned_one_goes_single_threaded(tmp_path):
+    """XLA_FLAGS are part of JAX's compilation-cache key: a pinned worker must share hil campaign's."""
+    def worker() -> tuple[list[int], str, bool]:
+        env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+        out = subprocess.run([sys.executable, "-c", PIN_AND_SHOW_XLA, str(tmp_path)], env=env, capture_output=True,
+                             text=True, check=True, timeout=60)
+        return tuple(json.loads(out.stdout))
+
+    pinned, flags, jax_started = worker()
+    assert pinned and flags == "" and not jax_started
+    holder, _ = _holder(tmp_path, len(os.sched_getaffinity(0)))  # every CPU taken
+    try:
+        pinned, flags, _ = worker()
+        assert pinned == [] and flags == "--xla_cpu_multi_thread_eigen=false"
+    finally:
+        holder.kill()
+        holder.wait()
+
+
 def _jobs(spec: str) -> list[dict]:
     return [{"scenario_toml": name, "seed": i} for i, name in enumerate(spec)]
 
