@@ -22,6 +22,8 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+from hil.pilco._malloc import allocator_env
+
 WORKER_FILE = "sweep-worker.json"
 """In a run directory while a worker runs its campaign: host, pid and start time."""
 
@@ -31,12 +33,12 @@ def thread_env(cpus: int) -> dict[str, str]:
     on N cores do not fight over them."""
     n = str(max(1, cpus))
     env = {"OMP_NUM_THREADS": n, "OPENBLAS_NUM_THREADS": n, "MKL_NUM_THREADS": n}
-    # hil.pilco._jax's allocator settings, from the start: a Ray worker has threads (and their
-    # arenas) before it imports JAX, and a late one-arena limit would not reach XLA's threads
-    env |= {"MALLOC_ARENA_MAX": "1", "MALLOC_MMAP_MAX_": "0", "MALLOC_TRIM_THRESHOLD_": str(2**31 - 1)}
+    # hil.pilco's allocator settings, from the start: a Ray worker has threads (and their arenas)
+    # before it imports JAX, and a late one-arena limit would not reach XLA's threads
+    env |= allocator_env()
     # No XLA_FLAGS here: they are part of JAX's compilation-cache key, and a pinned worker's XLA
     # sizes its threads to its CPUs anyway, so it shares the compiled programs of `hil campaign`
-    # (run_job sets single-threaded XLA only for a worker it could not pin).
+    # (hold_to_cpus sets single-threaded XLA only for a worker it could not pin).
     return env
 
 

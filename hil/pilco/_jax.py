@@ -10,39 +10,14 @@ disables it), so a fresh process with the same shapes loads the programs instead
 
 from __future__ import annotations
 
-import ctypes
 import os
-import sys
 from pathlib import Path
 
-MALLOC_ENV = "MULLAYA_HIL_KEEP_MEMORY"
+from hil.pilco._malloc import MALLOC_ENV, keep_freed_memory
 
+keep_freed_memory()  # before JAX: XLA's threads take their arenas when they start
 
-def _keep_freed_memory() -> None:
-    """Keep memory freed by XLA in the process (glibc only; ``$MULLAYA_HIL_KEEP_MEMORY=off``: no).
-
-    XLA's CPU runtime allocates a program's temporary buffers on every call: hundreds of MB for
-    the gradient of a long rollout. Allocated from its worker threads, glibc serves them from
-    per-thread arenas by mmap and unmaps them when freed, so every evaluation faults the same
-    memory in again, and a training spent a third of its CPU time in the kernel doing so. With
-    one arena, no mmap and no trim below 2 GiB, a freed buffer is reused by the next call.
-    """
-    if not sys.platform.startswith("linux") or os.environ.get(MALLOC_ENV, "").strip().lower() in ("off", "0"):
-        return
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):  # not glibc
-        return
-    m_trim_threshold, m_mmap_max, m_arena_max = -1, -4, -8  # <malloc.h>
-    mallopt(m_arena_max, 1)
-    mallopt(m_mmap_max, 0)
-    mallopt(m_trim_threshold, 2**31 - 1)
-
-
-_keep_freed_memory()
-
-import jax  # noqa: E402  (after the allocator settings: XLA's threads start with it)
+import jax  # noqa: E402  (after the allocator settings)
 
 jax.config.update("jax_enable_x64", True)
 

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from hil.pilco._jax import MALLOC_ENV
+from hil.pilco._malloc import MALLOC_ENV
 
 # A worker thread allocates and frees 256 MB twice, as XLA's threads do a program's temporaries on
 # every call; the second round's page faults tell whether the first round's memory was kept.
