@@ -3,7 +3,7 @@
     python examples/cartpole.py [--trials 15] [--seed 1] [--maxiter 150] [--init-std 0.1] [--variant matlab]
 
 Settings as in PILCO's ``scenarios/cartPole/settings_cp.m``: dt 0.1 s, horizon 40 (4 s), u_max 10 N,
-x0 ~ N(0, 0.1^2 I), 10 RBF centres squashed by gSat, one random episode, cost width 0.25 m on the pole
+x0 ~ N(0, 0.1^2 I), 100 RBF centres squashed by gSat, one random episode, cost width 0.25 m on the pole
 tip, target upright (theta = pi), measurement noise std 0.01. State [x, dx, dtheta, theta]; theta is an angle
 (the policy and the model see sin/cos of it). Success: the pole tip stays within 0.2 m of the upright target
 for the last second of an episode. ``--variant long`` changes the physical constants (see ``VARIANTS``);
@@ -78,7 +78,10 @@ def config(seed: int = 1, maxiter: int = 100, init_std: float = 0.1, system: Car
         cost_weights=w / WIDTH**2,
         angle_indices=(3,),
         policy_kind="rbf",
-        n_centres=10,
+        # 100 as in the run saved with PILCO's first public commit (settings_cp.m of V0.9 says 10):
+        # with ten the search sat in a partial swing on 3 of 5 seeds (docs/learning.md, "The PILCO
+        # library on its own")
+        n_centres=100,
         policy_lengthscales=np.array([1.0, 1.0, 1.0, 0.7, 0.7]),
         # MATLAB's gSat: with the sine squash (seed 1) the actual cost of trials 2-4 stayed 34-35
         policy_squash="sat",

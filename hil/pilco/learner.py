@@ -268,10 +268,11 @@ class PilcoLearner:
                 self.params[k][dead] = np.asarray(v)[dead]
         return dead
 
-    def _candidates(self) -> list[Params]:
+    def _candidates(self) -> tuple[list[Params], tuple[int, ...]]:
         """``policy_restarts`` candidates from ``self.rng``: fresh draws alternating with the current
-        parameters perturbed by N(0, 0.1^2) in the flat coordinates (within bounds and mask)."""
-        out = []
+        parameters perturbed by N(0, 0.1^2) in the flat coordinates (within bounds and mask), and
+        the indices of the fresh draws."""
+        out: list[Params] = []
         base = self.policy.flatten(self.params)
         bounds = self._bounds()
         for k in range(self.config.policy_restarts):
@@ -280,7 +281,7 @@ class PilcoLearner:
                 continue
             flat = base + 0.1 * self.rng.standard_normal(base.shape)
             out.append(self._masked(self.policy.unflatten(flat if bounds is None else np.clip(flat, *bounds))))
-        return out
+        return out, tuple(range(0, len(out), 2))
 
     def screen_restarts(self) -> tuple[int, float]:
         """Score ``policy_restarts`` candidates and the current parameters in one batched call; keep the best.
@@ -288,7 +289,7 @@ class PilcoLearner:
         Returns:
             (index of the winner, 0 = the current parameters; its expected return).
         """
-        candidates = [self.params, *self._candidates()]
+        candidates = [self.params, *self._candidates()[0]]
         flats = np.stack([self.policy.flatten(p) for p in candidates])
         values = self._retried(lambda arr: screen_returns(self.policy, flats, self._posterior(), self.spec, arr),
                                lambda v: bool(np.isfinite(v).any()))
@@ -311,8 +312,10 @@ class PilcoLearner:
         self.revived = self.revive_saturated() if self.config.revive_saturated else []
         settings = SearchSettings(maxiter or self.config.policy_maxiter, self.config.policy_time_budget,
                                   self.config.plateau_cost, tuple(self.config.plateau_widths))
-        res, self._jitter = search_policy(self.policy, self.params, self._candidates(), self._posterior(), self.spec,
-                                          self.arrays, settings, bounds=self._bounds(), jitter=self._jitter)
+        candidates, fresh = self._candidates()
+        res, self._jitter = search_policy(self.policy, self.params, candidates, self._posterior(), self.spec,
+                                          self.arrays, settings, bounds=self._bounds(), jitter=self._jitter,
+                                          fresh=fresh)
         self.numerics["rollout_retries"] += res.retries
         self.numerics["policy_nonfinite_points"] += res.n_rejected
         self.params = res.params

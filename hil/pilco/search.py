@@ -6,9 +6,11 @@ away has an expected return at the cost's ceiling and a gradient of about zero, 
 after a few evaluations wherever it starts. A wider cost (weights / w^2) still has a slope there.
 On such a plateau the search under the true cost runs first, from the candidate it ranks first;
 if it ends on the plateau too, a second search runs through the widened costs (the true cost last)
-from the candidate the widest cost ranks first, and the better under the true cost is kept. The
+from the fresh draw the widest cost ranks first, and the better under the true cost is kept. The
 widened cost leads off a flat start, but where the true cost still has a slope it trades the true
-objective for another.
+objective for another. The second search starts from a fresh draw, not from the current
+parameters or a perturbation of them: the first search has just optimised in that basin, and a
+search that ends on the plateau from there is stuck in it (a partial swing, for the cart-pole).
 """
 
 from __future__ import annotations
@@ -63,8 +65,12 @@ def search_policy(
     *,
     bounds: tuple[np.ndarray, np.ndarray] | None = None,
     jitter: float = 0.0,
+    fresh: tuple[int, ...] = (),
 ) -> tuple[PolicyOptResult, float]:
     """Screen ``start`` and ``candidates``, optimise the best, and retry with covariance jitter.
+
+    ``fresh``: the indices into ``candidates`` of fresh draws (not perturbations of ``start``), where
+    a second search on the plateau starts (from any candidate or ``start`` if none has a finite return).
 
     Each attempt uses the next of :data:`RETRY_JITTERS` not below ``jitter`` (the one the caller's
     last rollout needed); the count of attempts after the first is ``retries`` in the result.
@@ -85,7 +91,7 @@ def search_policy(
     for rel in (j for j in RETRY_JITTERS if j >= jitter):
         arr_j = with_cov_jitter(arr, rel * scale) if rel > 0 else arr
         try:
-            res = _search(policy, flats, post, spec, arr_j, settings, bounds, t0)
+            res = _search(policy, flats, post, spec, arr_j, settings, bounds, t0, fresh)
         except NonFiniteError as exc:
             last, retries = exc, retries + 1
             continue
@@ -115,6 +121,7 @@ def _search(
     settings: SearchSettings,
     bounds: tuple[np.ndarray, np.ndarray] | None,
     t0: float,
+    fresh: tuple[int, ...] = (),
 ) -> PolicyOptResult:
     values = _returns(policy, flats, post, spec, arr)
     finite = np.isfinite(values)
@@ -127,12 +134,15 @@ def _search(
     evals, rejected, stages, start = res.n_evals, res.n_rejected, (1.0,), pick
     if plateau and on_plateau(res.value, spec, settings.plateau_cost):
         # The true cost found no way off the plateau: a second search through the wider costs, the
-        # true cost last, from the candidate the widest cost ranks first; the better end under the
+        # true cost last, from the fresh draw the widest cost ranks first; the better end under the
         # true cost is kept. Widening leads off a flat start (the narrow-start pendulum), but
         # trades the true objective for another where the true cost still has a slope (the
         # cart-pole's swing), so it runs only where the true cost could not move.
         ranking = _returns(policy, flats, post, spec, widened(arr, settings.plateau_widths[0]))
-        wide_pick = int(np.argmin(np.where(finite, ranking, np.inf)))
+        allowed = np.zeros(len(flats), bool)
+        allowed[[1 + i for i in fresh]] = True
+        allowed &= finite & np.isfinite(ranking)
+        wide_pick = int(np.argmin(np.where(allowed if allowed.any() else finite, ranking, np.inf)))
         wide_stages = (*settings.plateau_widths, 1.0)
         x, wide = flats[wide_pick], None
         for k, width in enumerate(wide_stages):

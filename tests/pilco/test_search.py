@@ -74,11 +74,43 @@ def test_a_true_cost_search_that_leaves_the_plateau_runs_alone() -> None:
     assert res.value == pytest.approx(alone.value)
 
 
+def test_the_second_search_starts_from_a_fresh_draw(monkeypatch: pytest.MonkeyPatch) -> None:
+    """On the plateau twice, the widened search starts from the fresh draw the wide cost ranks
+    first, even where the current parameters and their perturbation rank better: the first search
+    has just searched their basin."""
+    learner = PilcoLearner(_config(policy_restarts=4), dataset=_random_dataset(PointMass(2), 3, 40))
+    learner.fit_model()
+    starts: list[np.ndarray] = []
+    real_stage = search_mod._stage
+
+    def recording(policy, x, *a, **kw):  # noqa: ANN001, ANN002, ANN003, ANN202
+        starts.append(np.array(x))
+        return real_stage(policy, x, *a, **kw)
+
+    def ranked(policy, flats, post, spec, arr):  # noqa: ANN001, ANN202
+        if float(np.max(arr.cost_weights)) == float(np.max(learner.arrays.cost_weights)):
+            return np.full(len(flats), 1e3)  # the true cost: every start on the plateau
+        return np.array([1.0, 5.0, 2.0, 4.0, 3.0])  # wide: current, fresh, perturbed, fresh, perturbed
+
+    monkeypatch.setattr(search_mod, "_stage", recording)
+    monkeypatch.setattr(search_mod, "_returns", ranked)
+    candidates, fresh = learner._candidates()
+    assert fresh == (0, 2)
+    monkeypatch.setattr(search_mod, "on_plateau", lambda *a: True)
+    search_mod.search_policy(learner.policy, learner.params, candidates, learner._posterior(), learner.spec,
+                             learner.arrays, search_mod.SearchSettings(maxiter=5, plateau_cost=0.9,
+                                                                       plateau_widths=(20.0,)), fresh=fresh)
+    flats = [learner.policy.flatten(p) for p in (learner.params, *candidates)]
+    np.testing.assert_array_equal(starts[0], flats[0])  # the true-cost search: the first of equals
+    np.testing.assert_array_equal(starts[1], flats[3])  # the widened one: the better fresh draw
+    assert len(starts) == 3
+
+
 def test_screening_in_one_batch_equals_single_evaluations() -> None:
     learner = PilcoLearner(replace(_config(), policy_kind="rbf", n_centres=4),
                            dataset=_random_dataset(PointMass(1), 2, 30))
     learner.fit_model()
-    cands = [learner.params, *learner._candidates()]
+    cands = [learner.params, *learner._candidates()[0]]
     flats = np.stack([learner.policy.flatten(p) for p in cands])
     batch = screen_returns(learner.policy, flats, learner._posterior(), learner.spec, learner.arrays)
     single = [evaluate_policy(learner.policy, p, learner._posterior(), learner.spec, learner.arrays)[0] for p in cands]
