@@ -19,30 +19,36 @@ from hil.pilco.propagate import (
     OPEN_LIMIT,
     LoopArrays,
     RolloutSpec,
-    expected_return,
+    summed_return,
     trajectory,
 )
 
 
 def _flat_return(flat: Any, post: GPPosterior, arr: LoopArrays, *, policy: Policy, spec: RolloutSpec) -> Any:
-    return expected_return(policy, spec, policy.unflatten(flat), post, arr)
+    """The expected return and, as the auxiliary output, the trajectory it sums."""
+    traj = trajectory(policy, spec, policy.unflatten(flat), post, arr)
+    return summed_return(traj, spec, arr), traj
 
 
 # Module-level jit: the cache key is (policy, spec, array shapes), so a new model with the same
-# (padded) shapes reuses the compiled code.
-return_and_grad = jax.jit(jax.value_and_grad(_flat_return), static_argnames=("policy", "spec"))
+# (padded) shapes reuses the compiled code. The optimiser and the prediction share this one
+# program: two programs round differently, and a rollout near an indefinite covariance gave a
+# finite return in one and a NaN trajectory in the other for the same policy.
+_value_and_grad = jax.jit(jax.value_and_grad(_flat_return, has_aux=True), static_argnames=("policy", "spec"))
 # Restart candidates in one call: vmap batches the K rollouts' n x n kernels into larger arrays
 # (fewer, bigger XLA ops); forward only, the screening needs no gradient.
 _batch_return = jax.jit(
-    lambda flats, post, arr, *, policy, spec: jax.vmap(lambda f: _flat_return(f, post, arr, policy=policy, spec=spec))(
-        flats
-    ),
+    lambda flats, post, arr, *, policy, spec: jax.vmap(
+        lambda f: _flat_return(f, post, arr, policy=policy, spec=spec)[0]
+    )(flats),
     static_argnames=("policy", "spec"),
 )
-_trajectory = jax.jit(
-    lambda flat, post, arr, *, policy, spec: trajectory(policy, spec, policy.unflatten(flat), post, arr),
-    static_argnames=("policy", "spec"),
-)
+
+
+def return_and_grad(flat: Any, post: GPPosterior, arr: LoopArrays, *, policy: Policy, spec: RolloutSpec) -> Any:
+    """(expected return, its gradient w.r.t. the flat parameters), both JAX arrays."""
+    (value, _), grad = _value_and_grad(flat, post, arr, policy=policy, spec=spec)
+    return value, grad
 
 
 @dataclass
@@ -153,13 +159,14 @@ def screen_returns(policy: Policy, flats: np.ndarray, post: GPPosterior, spec: R
 def predict_trajectory(
     policy: Policy, params: Params, post: GPPosterior, spec: RolloutSpec, arr: LoopArrays
 ) -> dict[str, np.ndarray]:
-    """Numpy version of :func:`hil.pilco.propagate.trajectory`, checked finite.
+    """Numpy version of :func:`hil.pilco.propagate.trajectory`, checked finite: the optimiser's own
+    program (its gradient unused), so a policy the search saw finite predicts the moments it saw.
 
     Raises:
         NonFiniteError: a predicted moment is NaN/inf.
     """
     _check_model(post, spec)
-    out = _trajectory(jnp.asarray(policy.flatten(params)), post, arr, policy=policy, spec=spec)
+    (_, out), _ = _value_and_grad(jnp.asarray(policy.flatten(params)), post, arr, policy=policy, spec=spec)
     res = {k: np.asarray(v) for k, v in out.items()}
     for k, v in res.items():
         check_finite(v, what=f"predicted {k}")

@@ -174,14 +174,15 @@ def widened(arr: LoopArrays, factor: float) -> LoopArrays:
     return arr._replace(cost_weights=arr.cost_weights / factor**2)
 
 
-def expected_return(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, arr: LoopArrays) -> Any:
-    """``sum_{t=1..H} gamma^(t-1) (E[c(x_t)] + w P(x_t outside the limits))`` (scalar, traced).
+def summed_return(traj: dict[str, Any], spec: RolloutSpec, arr: LoopArrays) -> Any:
+    """``sum_{t=1..H} gamma^(t-1) (E[c(x_t)] + w P(x_t outside the limits))`` of a :func:`trajectory`.
 
     The penalty term is zero unless ``limit_weight`` is set (``PilcoConfig.state_limits``); the
     probability is the sum of the per-state marginal tail masses (a union bound).
     """
-    out = _scan(policy, spec, params, post, arr)
-    return jnp.sum(spec.discount ** jnp.arange(spec.horizon) * (out[4] + arr.limit_weight * out[6]))
+    steps = spec.discount ** jnp.arange(spec.horizon)
+    return jnp.sum(steps * (traj["cost_mean"] + arr.limit_weight * traj["limit_probability"]))
+
 
 
 def trajectory(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, arr: LoopArrays) -> dict[str, Any]:

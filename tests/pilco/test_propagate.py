@@ -199,3 +199,16 @@ def test_the_policy_acts_on_a_noisy_measurement() -> None:
     for bad in (np.array([-1.0, 0.0]), np.array([np.nan, 0.0]), np.zeros(3)):
         with pytest.raises(ConfigError, match="obs_noise"):
             loop_arrays(*args, obs_noise=bad)
+
+
+def test_the_prediction_is_the_optimisers_own_rollout() -> None:
+    """The predicted trajectory comes from the program the optimiser evaluates: its summed cost is
+    the expected return to the last bit, for a policy the optimiser moved as well as a drawn one
+    (two programs round differently, and near an indefinite covariance one turns NaN)."""
+    post = _model()
+    arr = _arrays(0.05 * np.eye(2))
+    moved = optimise_policy(POLICY, _params(), post, SPEC, arr, maxiter=5).params
+    for params in (_params(), _params(7), moved):
+        value, _ = evaluate_policy(POLICY, params, post, SPEC, arr)
+        traj = predict_trajectory(POLICY, params, post, SPEC, arr)
+        assert np.sum(traj["cost_mean"]) == value
