@@ -44,10 +44,10 @@ class PilcoConfig:
             the plateau a warm start sits in; 0: off).
         plateau_cost: a start whose mean expected cost per step is at least this is on the saturating
             cost's plateau, where its gradient vanishes: if the search under the true cost ends
-            there too, a second one starts from the fresh draw (of the restart candidates) that the
-            widest cost ranks first and optimises under the cost widened by each of
-            ``plateau_widths`` in turn, the true cost last, and the better of the two under the
-            true cost is kept (None: off; :mod:`hil.pilco.search`).
+            there too, a second one ranks and optimises under the cost widened by each of
+            ``plateau_widths`` in turn, the true cost last; if that ends on the plateau as well, a
+            third does the same from the best fresh draw of the restart candidates. The best under
+            the true cost is kept (None: off; :mod:`hil.pilco.search`).
         plateau_widths: the width factors of those stages (each divides the weights by its square).
         model_capacity: support points of the compiled rollout while the model is a full GP: its
             posterior is padded to this fixed size, so a growing data set compiles no new shape

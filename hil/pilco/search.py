@@ -6,11 +6,11 @@ away has an expected return at the cost's ceiling and a gradient of about zero, 
 after a few evaluations wherever it starts. A wider cost (weights / w^2) still has a slope there.
 On such a plateau the search under the true cost runs first, from the candidate it ranks first;
 if it ends on the plateau too, a second search runs through the widened costs (the true cost last)
-from the fresh draw the widest cost ranks first, and the better under the true cost is kept. The
-widened cost leads off a flat start, but where the true cost still has a slope it trades the true
-objective for another. The second search starts from a fresh draw, not from the current
-parameters or a perturbation of them: the first search has just optimised in that basin, and a
-search that ends on the plateau from there is stuck in it (a partial swing, for the cart-pole).
+from the candidate the widest cost ranks first, and if that ends there as well, a third from the
+best fresh draw; the best under the true cost is kept. The widened cost leads off a flat start,
+but where the true cost still has a slope it trades the true objective for another. The third
+search starts from a fresh draw, not from the current parameters or a perturbation of them: a
+search stuck in their basin (a partial swing, for the cart-pole) ends there from any of them.
 """
 
 from __future__ import annotations
@@ -69,8 +69,8 @@ def search_policy(
 ) -> tuple[PolicyOptResult, float]:
     """Screen ``start`` and ``candidates``, optimise the best, and retry with covariance jitter.
 
-    ``fresh``: the indices into ``candidates`` of fresh draws (not perturbations of ``start``), where
-    a second search on the plateau starts (from any candidate or ``start`` if none has a finite return).
+    ``fresh``: the indices into ``candidates`` of fresh draws (not perturbations of ``start``): where
+    the last widened search on the plateau starts.
 
     Each attempt uses the next of :data:`RETRY_JITTERS` not below ``jitter`` (the one the caller's
     last rollout needed); the count of attempts after the first is ``retries`` in the result.
@@ -133,30 +133,48 @@ def _search(
     res = _stage(policy, flats[pick], post, spec, arr, settings, bounds, t0, settings.maxiter, share=share)
     evals, rejected, stages, start = res.n_evals, res.n_rejected, (1.0,), pick
     if plateau and on_plateau(res.value, spec, settings.plateau_cost):
-        # The true cost found no way off the plateau: a second search through the wider costs, the
-        # true cost last, from the fresh draw the widest cost ranks first; the better end under the
-        # true cost is kept. Widening leads off a flat start (the narrow-start pendulum), but
-        # trades the true objective for another where the true cost still has a slope (the
-        # cart-pole's swing), so it runs only where the true cost could not move.
+        # The true cost found no way off the plateau: a search through the wider costs, the true
+        # cost last, from the candidate the widest cost ranks first; if that too ends on the
+        # plateau, one more from the best fresh draw. The best end under the true cost is kept.
+        # Widening leads off a flat start (the narrow-start pendulum), but trades the true
+        # objective for another where the true cost still has a slope (the cart-pole's swing), so
+        # it runs only where the true cost could not move. The fresh start is for a search stuck
+        # in the basin of the current parameters (the cart-pole's partial swing), where every
+        # search from them or their perturbations ends in the same place.
         ranking = _returns(policy, flats, post, spec, widened(arr, settings.plateau_widths[0]))
-        allowed = np.zeros(len(flats), bool)
-        allowed[[1 + i for i in fresh]] = True
-        allowed &= finite & np.isfinite(ranking)
-        wide_pick = int(np.argmin(np.where(allowed if allowed.any() else finite, ranking, np.inf)))
+        usable = finite & np.isfinite(ranking)
+        order = [int(i) for i in np.argsort(np.where(usable, ranking, np.inf)) if usable[i]] or [pick]
+        begins = [order[0], *[i for i in order[1:] if i - 1 in fresh][:1]]
         wide_stages = (*settings.plateau_widths, 1.0)
-        x, wide = flats[wide_pick], None
-        for k, width in enumerate(wide_stages):
-            stage_arr = arr if width == 1.0 else widened(arr, width)
-            wide = _stage(policy, x, post, spec, stage_arr, settings, bounds, t0,
-                          max(settings.maxiter // len(wide_stages), 1), share=1.0 / (len(wide_stages) - k))
-            x = policy.flatten(wide.params)
+        for n, begin in enumerate(begins):
+            wide = _widened_search(policy, flats[begin], post, spec, arr, settings, bounds, t0, wide_stages,
+                                   portion=1.0 / (len(begins) - n))
             evals, rejected = evals + wide.n_evals, rejected + wide.n_rejected
-        assert wide is not None
-        if wide.value < res.value:
-            res, stages, start = wide, wide_stages, wide_pick
+            if wide.value < res.value:
+                res, stages, start = wide, wide_stages, begin
+            if not on_plateau(wide.value, spec, settings.plateau_cost):
+                break
     initial = float(values[0]) if np.isfinite(values[0]) else float(values[pick])
     return PolicyOptResult(res.params, res.value, initial, evals, rejected, time.perf_counter() - t0, res.message,
                            restart=start, stages=stages)
+
+
+def _widened_search(policy: Policy, x: np.ndarray, post: GPPosterior, spec: RolloutSpec, arr: LoopArrays,
+                    settings: SearchSettings, bounds: tuple[np.ndarray, np.ndarray] | None, t0: float,
+                    widths: tuple[float, ...], *, portion: float) -> PolicyOptResult:
+    """L-BFGS-B from ``x`` through the costs widened by each of ``widths`` in turn (1.0: the true
+    cost), the stages sharing ``settings.maxiter`` and ``portion`` of what is left of the time
+    budget; the result's counts are summed over the stages."""
+    res, evals, rejected = None, 0, 0
+    for k, width in enumerate(widths):
+        stage_arr = arr if width == 1.0 else widened(arr, width)
+        res = _stage(policy, x, post, spec, stage_arr, settings, bounds, t0, max(settings.maxiter // len(widths), 1),
+                     share=portion / (len(widths) - k))
+        x = policy.flatten(res.params)
+        evals, rejected = evals + res.n_evals, rejected + res.n_rejected
+    assert res is not None
+    res.n_evals, res.n_rejected = evals, rejected
+    return res
 
 
 def _stage(policy: Policy, x: np.ndarray, post: GPPosterior, spec: RolloutSpec, arr: LoopArrays,

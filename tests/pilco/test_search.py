@@ -74,10 +74,12 @@ def test_a_true_cost_search_that_leaves_the_plateau_runs_alone() -> None:
     assert res.value == pytest.approx(alone.value)
 
 
-def test_the_second_search_starts_from_a_fresh_draw(monkeypatch: pytest.MonkeyPatch) -> None:
-    """On the plateau twice, the widened search starts from the fresh draw the wide cost ranks
-    first, even where the current parameters and their perturbation rank better: the first search
-    has just searched their basin."""
+@pytest.mark.parametrize("wide_ends_on_plateau", [True, False])
+def test_a_widened_search_stuck_on_the_plateau_is_followed_by_one_from_a_fresh_draw(
+        monkeypatch: pytest.MonkeyPatch, wide_ends_on_plateau: bool) -> None:
+    """The widened search starts from the candidate the wide cost ranks first (here the current
+    parameters); only if it ends on the plateau too does a third start, from the best fresh draw
+    (not the perturbation of the current parameters that ranks above it)."""
     learner = PilcoLearner(_config(policy_restarts=4), dataset=_random_dataset(PointMass(2), 3, 40))
     learner.fit_model()
     starts: list[np.ndarray] = []
@@ -92,18 +94,24 @@ def test_the_second_search_starts_from_a_fresh_draw(monkeypatch: pytest.MonkeyPa
             return np.full(len(flats), 1e3)  # the true cost: every start on the plateau
         return np.array([1.0, 5.0, 2.0, 4.0, 3.0])  # wide: current, fresh, perturbed, fresh, perturbed
 
+    # on the plateau: the screened start, the true-cost search's end, then the widened search's end
+    verdicts = iter([True, True, wide_ends_on_plateau, True])
+    monkeypatch.setattr(search_mod, "on_plateau", lambda *a: next(verdicts))
     monkeypatch.setattr(search_mod, "_stage", recording)
     monkeypatch.setattr(search_mod, "_returns", ranked)
     candidates, fresh = learner._candidates()
     assert fresh == (0, 2)
-    monkeypatch.setattr(search_mod, "on_plateau", lambda *a: True)
     search_mod.search_policy(learner.policy, learner.params, candidates, learner._posterior(), learner.spec,
-                             learner.arrays, search_mod.SearchSettings(maxiter=5, plateau_cost=0.9,
+                             learner.arrays, search_mod.SearchSettings(maxiter=4, plateau_cost=0.9,
                                                                        plateau_widths=(20.0,)), fresh=fresh)
     flats = [learner.policy.flatten(p) for p in (learner.params, *candidates)]
     np.testing.assert_array_equal(starts[0], flats[0])  # the true-cost search: the first of equals
-    np.testing.assert_array_equal(starts[1], flats[3])  # the widened one: the better fresh draw
-    assert len(starts) == 3
+    np.testing.assert_array_equal(starts[1], flats[0])  # widened: the wide cost's first
+    if wide_ends_on_plateau:
+        assert len(starts) == 5  # true cost, then two widened searches of two stages each
+        np.testing.assert_array_equal(starts[3], flats[3])  # the better fresh draw
+    else:
+        assert len(starts) == 3
 
 
 def test_screening_in_one_batch_equals_single_evaluations() -> None:
