@@ -254,12 +254,19 @@ class PilcoLearner:
         the whole predicted rollout (pre-squash output at the start and at every predicted state
         mean all >= pi/2 or all <= -pi/2). Needs a fitted model.
 
+        A start whose predicted rollout is not finite at any covariance jitter is left as it is
+        (its retries are counted): there is no rollout to judge, and the search screens it out.
+
         Returns:
             The indices of the actions redrawn (none for other policies).
         """
         if self.model is None:
             return []
-        means = np.vstack([np.asarray(self.config.init_mean, float)[None], np.asarray(self.predict()["state_mean"], float)])
+        try:
+            predicted = self.predict()
+        except NonFiniteError:
+            return []
+        means = np.vstack([np.asarray(self.config.init_mean, float)[None], np.asarray(predicted["state_mean"], float)])
         dead = self.policy.saturated(self._features(means), self.params)
         if dead:
             fresh = self._draw_params()

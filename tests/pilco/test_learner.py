@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hil.pilco.dataset import Dataset
-from hil.pilco.errors import ConfigError
+from hil.pilco.errors import ConfigError, NonFiniteError
 from hil.pilco.gp import GPFitConfig
 from hil.pilco.learner import PilcoConfig, PilcoLearner
 from hil.pilco.trials import run_pilco
@@ -288,3 +288,24 @@ def test_a_channel_saturated_over_all_the_data_is_redrawn_and_one_that_is_not_st
     assert revived.revived == [0]
     stuck_cost, revived_cost = frozen.expected_return()[0], revived.expected_return()[0]
     assert revived_cost < stuck_cost - 1.0, (revived_cost, stuck_cost)  # the full push away from the target undone
+
+
+def test_a_start_whose_rollout_is_not_finite_is_left_to_the_search(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``revive_saturated`` judges the start's predicted rollout; where that is not finite at any
+    jitter it redraws nothing and does not raise, and the search still finds a policy (the start's
+    return screened out as not finite)."""
+    ds = _two_random_episodes(6, 7)
+    cfg = replace(_config(), policy_squash="sin_clip", revive_saturated=True)
+    learner = PilcoLearner(cfg, dataset=ds)
+    learner.fit_model()
+    start = {k: np.array(v) for k, v in learner.params.items()}
+
+    def broken(self):  # noqa: ANN001, ANN202
+        self.numerics["rollout_retries"] += 1
+        raise NonFiniteError("predicted action_cov is not finite")
+
+    monkeypatch.setattr(PilcoLearner, "predict", broken)
+    assert learner.revive_saturated() == []
+    assert all(np.array_equal(learner.params[k], v) for k, v in start.items())
+    res = learner.improve_policy()
+    assert np.isfinite(res.value) and learner.numerics["rollout_retries"] >= 1
