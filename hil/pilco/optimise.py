@@ -32,8 +32,8 @@ def _flat_return(flat: Any, post: GPPosterior, arr: LoopArrays, *, policy: Polic
 
 # Module-level jit: the cache key is (policy, spec, array shapes), so a new model with the same
 # (padded) shapes reuses the compiled code. The optimiser and the prediction share this one
-# program: two programs round differently, and a rollout near an indefinite covariance gave a
-# finite return in one and a NaN trajectory in the other for the same policy.
+# program, so a prediction is the rollout the optimiser saw to the last bit (a forward-only
+# program rounded differently), and a process compiles one program per shape, not two.
 _value_and_grad = jax.jit(jax.value_and_grad(_flat_return, has_aux=True), static_argnames=("policy", "spec"))
 # Restart candidates in one call: vmap batches the K rollouts' n x n kernels into larger arrays
 # (fewer, bigger XLA ops); forward only, the screening needs no gradient.
