@@ -184,7 +184,6 @@ def summed_return(traj: dict[str, Any], spec: RolloutSpec, arr: LoopArrays) -> A
     return jnp.sum(steps * (traj["cost_mean"] + arr.limit_weight * traj["limit_probability"]))
 
 
-
 def trajectory(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, arr: LoopArrays) -> dict[str, Any]:
     """Predicted trajectory (traced): state means (H, D), covs (H, D, D) of x_1..x_H, action
     means (H, F) / covs (H, F, F) of u_0..u_{H-1}, cost mean and variance (H,), and the probability

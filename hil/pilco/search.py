@@ -144,7 +144,8 @@ def _search(
         ranking = _returns(policy, flats, post, spec, widened(arr, settings.plateau_widths[0]))
         usable = finite & np.isfinite(ranking)
         order = [int(i) for i in np.argsort(np.where(usable, ranking, np.inf)) if usable[i]] or [pick]
-        begins = [order[0], *[i for i in order[1:] if i - 1 in fresh][:1]]
+        fresh_rows = {1 + i for i in fresh}  # flats[0] is the start
+        begins = [order[0], *[i for i in order[1:] if i in fresh_rows][:1]]
         wide_stages = (*settings.plateau_widths, 1.0)
         for n, begin in enumerate(begins):
             wide = _widened_search(policy, flats[begin], post, spec, arr, settings, bounds, t0, wide_stages,
