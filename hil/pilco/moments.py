@@ -134,44 +134,78 @@ def squash_moments(m: Any, s: Any, u_max: Any) -> Moments:
     return sin_moments(m, s, np.arange(f), jnp.zeros(f), u_max)
 
 
+_GL = np.polynomial.legendre.leggauss(32)
+_REACH = 8.0  # sd: the normal's mass beyond it is below 1e-15
+
+
+def _gauss_legendre(z_lo: Any, z_hi: Any, mu: Any, sd: Any) -> tuple[Any, Any]:
+    """Nodes x (..., n) of ``mu + sd z`` for z on [z_lo, z_hi], weights times the N(mu, sd^2) density.
+
+    The interval is set in standard units so that a tiny sd loses no digits to ``hi - lo``.
+    """
+    half, mid = 0.5 * (z_hi - z_lo), 0.5 * (z_hi + z_lo)
+    z = mid[..., None] + half[..., None] * _GL[0]
+    w = half[..., None] * _GL[1] * jnp.exp(-0.5 * z * z) / np.sqrt(2.0 * np.pi)
+    return mu[..., None] + sd[..., None] * z, w
+
+
+def _window_moments(mu: Any, sd: Any) -> tuple[Any, Any, Any]:
+    """E[g], E[g^2] and E[g'] of ``g = sin(clip(x, -pi/2, pi/2))`` for x ~ N(mu, sd^2), elementwise.
+
+    Gauss-Legendre over the clip window's part within reach of the mean, and the tails, where g is
+    constant, from the normal CDF: exact to quadrature error however wide the input is. (Gauss-
+    Hermite nodes spread with sd: at a few rad only one or two fell inside the window, the variance
+    and slope came out inconsistent and a rollout's joint state-action covariance indefinite.)
+    """
+    a = np.pi / 2
+    z_lo, z_hi = (-a - mu) / sd, (a - mu) / sd
+    x, w = _gauss_legendre(jnp.clip(z_lo, -_REACH, _REACH), jnp.clip(z_hi, -_REACH, _REACH), mu, sd)
+    p_hi, p_lo = jax.scipy.stats.norm.cdf(-z_hi), jax.scipy.stats.norm.cdf(z_lo)
+    sin_x = jnp.sin(x)
+    mean = jnp.sum(w * sin_x, -1) + p_hi - p_lo
+    second = jnp.sum(w * sin_x * sin_x, -1) + p_hi + p_lo
+    return mean, second, jnp.sum(w * jnp.cos(x), -1)
+
+
+def _pair_moment(mi: Any, sdi: Any, mj: Any, sdj: Any, sij: Any) -> Any:
+    """E[g(x_i) g(x_j)] for a Gaussian pair: the outer expectation over x_i piecewise (below, inside
+    and above the clip window, where g is -1, sin and +1), the inner one over x_j | x_i in closed
+    window form. The correlation is clamped to [-1, 1]: a rollout's covariance may be a little
+    indefinite."""
+    r = _REACH
+    z_lo, z_hi = jnp.clip((-np.pi / 2 - mi) / sdi, -r, r), jnp.clip((np.pi / 2 - mi) / sdi, -r, r)
+    edges = [(-r, z_lo), (z_lo, z_hi), (z_hi, r)]
+    c = jnp.clip(sij / sdi, -sdj, sdj)  # L21 of the pair's Cholesky factor
+    b = jnp.sqrt(jnp.maximum(sdj**2 - c * c, 1e-18))
+    total = 0.0
+    for left, right in edges:
+        x, w = _gauss_legendre(jnp.asarray(left), jnp.asarray(right), mi, sdi)
+        inner = _window_moments(mj + c * (x - mi) / sdi, jnp.broadcast_to(b, x.shape))[0]
+        total = total + jnp.sum(w * _clipped_sin(x) * inner)
+    return total
+
+
 def _clipped_sin(x: Any) -> Any:
     return jnp.sin(jnp.clip(x, -np.pi / 2, np.pi / 2))
 
 
-_GH1 = np.polynomial.hermite.hermgauss(40)
-_GH2 = np.polynomial.hermite.hermgauss(20)
-
-
 def clipped_sin_moments(m: Any, s: Any, u_max: Any) -> Moments:
-    """Saturation ``u = u_max sin(clip(x, -pi/2, pi/2))`` of an (F,) Gaussian, by Gauss-Hermite quadrature.
+    """Saturation ``u = u_max sin(clip(x, -pi/2, pi/2))`` of an (F,) Gaussian, by quadrature.
 
     The sine without the clip turns back past its peak; clipped, it holds the full action there
     (monotonic), and has no closed-form moments. The map is elementwise, so each mean, variance and
-    ``C = diag(E[u'])`` (Stein's lemma; the map is Lipschitz) is a 1-D quadrature (40 nodes) of its
-    marginal, and each covariance a 2-D one (20 x 20) of its pair, factorised by hand with the
-    variances and correlation clamped: a rollout's covariance may be a little indefinite, and a
-    full Cholesky of it would be NaN.
+    ``C = diag(E[u'])`` (Stein's lemma; the map is Lipschitz) is a 1-D quadrature of its marginal,
+    and each covariance a nested one of its pair.
     """
     f = m.shape[0]
     sd = jnp.sqrt(jnp.maximum(jnp.diag(s), 1e-18))
-    t1, w1 = _GH1[0], _GH1[1] / np.sqrt(np.pi)
-    x1 = m[:, None] + np.sqrt(2.0) * sd[:, None] * t1[None, :]
-    g1 = u_max[:, None] * _clipped_sin(x1)
-    mean = g1 @ w1
-    var = (g1 * g1) @ w1 - mean * mean
-    slope = (u_max[:, None] * jnp.where(jnp.abs(x1) < np.pi / 2, jnp.cos(x1), 0.0)) @ w1
-    t2 = np.sqrt(2.0) * np.stack(np.meshgrid(_GH2[0], _GH2[0], indexing="ij"), axis=-1).reshape(-1, 2)
-    w2 = np.outer(_GH2[1], _GH2[1]).ravel() / np.pi
-    cov = jnp.diag(var)
+    mean, second, slope = _window_moments(m, sd)
+    cov = jnp.diag(u_max**2 * jnp.maximum(second - mean * mean, 0.0))
     for i in range(f):
         for j in range(i + 1, f):
-            c = jnp.clip(s[i, j] / sd[i], -sd[j], sd[j])  # L21 of the pair's Cholesky, |corr| <= 1
-            b = jnp.sqrt(jnp.maximum(sd[j] ** 2 - c * c, 1e-18))
-            xi = m[i] + sd[i] * t2[:, 0]
-            xj = m[j] + c * t2[:, 0] + b * t2[:, 1]
-            e = w2 @ (u_max[i] * _clipped_sin(xi) * u_max[j] * _clipped_sin(xj))
-            cov = cov.at[i, j].set(e - mean[i] * mean[j]).at[j, i].set(e - mean[i] * mean[j])
-    return mean, cov, jnp.diag(slope)
+            e = u_max[i] * u_max[j] * (_pair_moment(m[i], sd[i], m[j], sd[j], s[i, j]) - mean[i] * mean[j])
+            cov = cov.at[i, j].set(e).at[j, i].set(e)
+    return u_max * mean, cov, jnp.diag(u_max * slope)
 
 
 def sat_moments(m: Any, s: Any, u_max: Any) -> Moments:

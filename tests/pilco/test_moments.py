@@ -113,3 +113,20 @@ def test_clipped_sine_holds_its_peak_where_the_sine_turns_back() -> None:
     mean, cov, c = clipped_sin_moments(near, jnp.zeros((2, 2)), u_max)
     np.testing.assert_allclose(mean, np.sin([0.3, -0.2]), rtol=1e-9)
     assert np.all(np.isfinite(np.asarray(cov))) and np.all(np.isfinite(np.asarray(c)))
+
+
+def test_clipped_sine_moments_stay_consistent_when_the_input_is_wide() -> None:
+    """Pre-squash sd of several rad (a steep gain on a wide state, as in a depth rollout): the mean,
+    variance and slope still match Monte Carlo, and the joint covariance of input and output stays
+    positive semi-definite (with few quadrature nodes inside the clip window it went indefinite,
+    and the next rollout step was NaN)."""
+    rng = np.random.default_rng(5)
+    m = np.array([1.4, -3.0])
+    s = np.array([[22.0, 3.0], [3.0, 4.0]])  # sd 4.7 and 2 rad
+    u_max = np.array([1.0, 0.5])
+    mean, cov, c = _np(*jax.jit(clipped_sin_moments)(jnp.asarray(m), jnp.asarray(s), jnp.asarray(u_max)))
+    x = rng.multivariate_normal(m, s, size=N_MC)
+    check_moments_mc(x, m, u_max * np.sin(np.clip(x, -np.pi / 2, np.pi / 2)), mean, cov, c, s, "wide clipped sine")
+    cross = s @ c
+    joint = np.block([[s, cross], [cross.T, cov]])
+    assert np.linalg.eigvalsh(joint)[0] > -1e-9
