@@ -31,7 +31,7 @@ from hil.pilco.dataset import Dataset
 from hil.pilco.errors import ConfigError, NonFiniteError, NumericalError
 from hil.pilco.gp import GPFitConfig, GPHyperparameters, GPModel, fit_gp
 from hil.pilco.moments import augment_moments
-from hil.pilco.optimise import PolicyOptResult, evaluate_policy, loop_arrays, predict_trajectory, screen_returns
+from hil.pilco.optimise import PolicyOptResult, evaluate_policy, loop_arrays, predict_trajectory
 from hil.pilco.policy import LinearPolicy, Params, Policy, RBFPolicy
 from hil.pilco.policy_file import NumpyPolicy, augment, save_policy
 from hil.pilco.posterior import GPPosterior, bucket_size, pad_posterior
@@ -289,20 +289,6 @@ class PilcoLearner:
             flat = base + 0.1 * self.rng.standard_normal(base.shape)
             out.append(self._masked(self.policy.unflatten(flat if bounds is None else np.clip(flat, *bounds))))
         return out, tuple(range(0, len(out), 2))
-
-    def screen_restarts(self) -> tuple[int, float]:
-        """Score ``policy_restarts`` candidates and the current parameters in one batched call; keep the best.
-
-        Returns:
-            (index of the winner, 0 = the current parameters; its expected return).
-        """
-        candidates = [self.params, *self._candidates()[0]]
-        flats = np.stack([self.policy.flatten(p) for p in candidates])
-        values = self._retried(lambda arr: screen_returns(self.policy, flats, self._posterior(), self.spec, arr),
-                               lambda v: bool(np.isfinite(v).any()))
-        best = int(np.argmin(values))
-        self.params = candidates[best]
-        return best, float(values[best])
 
     def improve_policy(self, maxiter: int | None = None) -> PolicyOptResult:
         """Optimise the policy on the current model (:func:`~hil.pilco.search.search_policy`): restart

@@ -227,22 +227,6 @@ def test_rbf_centres_cover_the_initial_spread_of_sin_and_cos() -> None:
     assert np.std(centres[:, 0]) == pytest.approx(0.1, rel=0.15)
 
 
-def test_restart_screening_leaves_a_bad_warm_start() -> None:
-    learner = PilcoLearner(_config(policy_restarts=8, seed=2), dataset=_random_dataset(PointMass(4), 5, 40))
-    learner.fit_model()
-    # A warm start pushing the wrong way at full force: the target is at +1.
-    learner.params = {"weights": np.zeros((1, 2)), "bias": np.array([-np.pi / 2])}
-    stuck, _ = learner.expected_return()
-    winner, value = learner.screen_restarts()
-    assert winner > 0 and value < stuck, "a random draw beat the bad warm start"
-    np.testing.assert_allclose(learner.expected_return()[0], value)
-    learner.params = {"weights": np.zeros((1, 2)), "bias": np.array([np.pi / 2])}  # the best constant push
-    best, _ = learner.expected_return()
-    winner, value = learner.screen_restarts()
-    # batched and single evaluations differ by rounding
-    assert value <= best * (1 + 1e-9), "the current parameters are kept unless a draw is better"
-
-
 def test_imitate_recovers_a_demonstrated_linear_policy_within_mask_and_bounds() -> None:
     """Demonstrations from sin(W x + b) give back W and b; a masked gain stays zero, and a fit beyond
     the bias limit is clipped to it; an RBF policy or wrong shapes are refused."""

@@ -114,6 +114,36 @@ def test_a_widened_search_stuck_on_the_plateau_is_followed_by_one_from_a_fresh_d
         assert len(starts) == 3
 
 
+def test_restart_screening_leaves_a_bad_warm_start(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The search starts from the best screened candidate: a draw where the warm start pushes the
+    wrong way at full force, the warm start where no draw beats it."""
+    learner = PilcoLearner(_config(policy_restarts=8, seed=2, plateau_cost=None),
+                           dataset=_random_dataset(PointMass(4), 5, 40))
+    learner.fit_model()
+    starts: list[np.ndarray] = []
+
+    def first_only(policy, x, *a, **kw):  # type: ignore[no-untyped-def]
+        starts.append(np.array(x))
+        return real_stage(policy, x, *a, **kw)
+
+    real_stage = search_mod._stage
+    monkeypatch.setattr(search_mod, "_stage", first_only)
+
+    def searched_from(bias: float) -> tuple[float, float, int]:
+        learner.params = {"weights": np.zeros((1, 2)), "bias": np.array([bias])}  # the target is at +1
+        warm, _ = learner.expected_return()
+        starts.clear()
+        res = learner.improve_policy(maxiter=2)
+        begun = evaluate_policy(learner.policy, learner.policy.unflatten(starts[0]), learner._posterior(),
+                                learner.spec, learner.arrays)[0]
+        return warm, begun, res.restart
+
+    stuck, begun, restart = searched_from(-np.pi / 2)
+    assert restart > 0 and begun < stuck, "a random draw beat the bad warm start"
+    best, begun, restart = searched_from(np.pi / 2)  # the best constant push
+    assert begun <= best * (1 + 1e-9), "the warm start is left only for a better draw"
+
+
 def test_screening_in_one_batch_equals_single_evaluations() -> None:
     learner = PilcoLearner(replace(_config(), policy_kind="rbf", n_centres=4),
                            dataset=_random_dataset(PointMass(1), 2, 30))
