@@ -10,6 +10,11 @@ adds the bench's own columns and the depth3 test. Run:
 This is long: each training iteration takes up to a minute, so 3 scenarios x 3 seeds x 10 episodes
 is of the order of an hour or more on 2 cores.
 
+Under each scenario's row: trainings that failed outright (no policy for a numerical failure),
+each seed's best test over its PID's, and for waypoint the physical minimum: the test course
+straight from the start through the targets to the last stop radius, at the hull's top speed (the
+SIL plant's steady surge at full propeller holding its depth), with each seed's best over it.
+
 After the depth campaigns, the three-target test (``depth3``: a middle target at 3 m, the held
 depth still 5 m) is flown by the PID and by each depth campaign's policy (its first success, else
 its best completed test, else its best test) with ``hil dive``; the figures land in ``depth-sN/depth3.json``.
@@ -26,6 +31,42 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from firmware_iface.messages import ActuatorCommand
+from hil.scenario import load_scenario
+from sim.plant import Plant
+
+def top_speed_m_s() -> float:
+    """The hull's top speed: steady surge at full propeller in straight flight at constant depth
+    (the SIL plant, fins held by a pitch-and-depth loop; 300 s from 0.5 m/s)."""
+    plant = Plant()
+    plant.reset(eta=[0.0, 0.0, 10.0, 0.0, 0.0, 0.0], nu=[0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    depth_integral = 0.0
+    for _ in range(3000):
+        s = plant.state
+        depth_integral += (s.eta[2] - 10.0) * 0.1
+        # positive elevator pitches the nose down
+        elevator = 1.0 * s.eta[4] + 0.5 * s.nu[4] - 0.3 * (s.eta[2] - 10.0) - 0.02 * depth_integral
+        plant.apply(ActuatorCommand(plant.params["propeller.max_rpm"], 0.0, float(np.clip(elevator, -0.4, 0.4))))
+        plant.advance(0.1)
+    return float(plant.state.nu[0])
+
+
+def physical_minimum_s(scenario: str, speed_m_s: float) -> float:
+    """The waypoint test course flown straight from the start through each target to the stop
+    radius of the last, at ``speed_m_s`` from the first instant: a lower bound on the arrival time."""
+    sc = load_scenario(scenario)
+    points = np.array([sc.start.eta[:3], *sc.targets("test")], dtype=float)
+    length = float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1))) - sc.course.stop_radius_m
+    return length / speed_m_s
+
+
+def failed_trainings(run: Path) -> int:
+    """Trainings of one campaign that ended without a policy for a numerical failure (a refusal
+    for the predicted breach is not one)."""
+    trainings = json.loads((run / "campaign.json").read_text()).get("trainings", [])
+    return sum(bool(t.get("failed")) for t in trainings)
+
 
 def spread(values: list[float | None]) -> str:
     """median [min, max] (n) of the values that exist."""
@@ -108,6 +149,7 @@ def main() -> None:
             if name == "depth":
                 summary["_depth3"] = depth3(run, summary, seed)
             summaries.setdefault(name, []).append(summary)
+    top_speed = top_speed_m_s()
     print()
     print(f"learning campaigns, {args.seeds} seeds, {args.episodes} learning dives each; median [min, max]")
     print(f"{'scenario':>9} {'metric':>15} {'PID':>28} {'PILCO best tested':>28} {'best completed test':>28} "
@@ -128,9 +170,20 @@ def main() -> None:
               f"{paper_pid} / {paper_pilco}")
         successes = sum(r.get("first_success_episode") is not None for r in rows)
         tests = [e for r in rows for e in r["episodes"] if e["controller"] == "policy"]
+        failed = sum(failed_trainings(args.out / f"{name}-s{r['seed']}") for r in rows)
         print(f"{'':>9} {'':>15} successful campaigns: {successes}/{len(rows)}; policy tests completed: "
               f"{sum(not e.get('test_aborted') for e in tests)}/{len(tests)}; "
-              f"aborted learning dives: {sum(e['aborted'] for r in rows for e in r['episodes'])}")
+              f"aborted learning dives: {sum(e['aborted'] for r in rows for e in r['episodes'])}; "
+              f"trainings failed outright: {failed}")
+        ratios = [b / p if b is not None and p else None for b, p in zip(best, pid)]
+        print(f"{'':>9} {'':>15} best / PID per seed: "
+              f"{', '.join('-' if x is None else f'{x:.2f}' for x in ratios)}; below the PID on "
+              f"{sum(x is not None and x < 1.0 for x in ratios)}/{len(rows)}; median {spread(ratios)}")
+        if metric == "arrival_time_s":
+            floor = physical_minimum_s(name, top_speed)
+            print(f"{'':>9} {'':>15} physical minimum {floor:.1f} s (the course straight, at the top speed "
+                  f"{top_speed:.3f} m/s); best / minimum per seed: "
+                  f"{', '.join('-' if b is None else f'{b / floor:.2f}' for b in best)}")
         three = [r["_depth3"] for r in rows if r.get("_depth3")]
         if three:
             pid3 = [(d.get("pid") or {}).get(metric) for d in three]
