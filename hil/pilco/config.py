@@ -22,6 +22,9 @@ class PilcoConfig:
         u_max: (F,) actuator limits (actions in [-u_max, u_max]).
         init_mean (D,), init_cov (D, D): initial-state distribution.
         cost_target: (D,) target state; cost_weights: (Dz, Dz) W in z = [x, sin x_a, cos x_a].
+        cost_widths: the saturating cost's scale mixture: the per-step cost is the mean of the costs
+            with weights ``W / w^2`` for each width w (``(1.0,)``: the cost with W alone; see
+            :mod:`hil.pilco.cost`).
         angle_indices, policy_inputs, dynamics_inputs, discount: see :class:`RolloutSpec`.
         policy_kind: "rbf" or "linear"; n_centres: RBF centres.
         policy_squash: saturation of the policy output, "sin" (``u_max sin u0``) or "sat" (MATLAB
@@ -80,6 +83,7 @@ class PilcoConfig:
     init_cov: Any
     cost_target: Any
     cost_weights: Any
+    cost_widths: tuple[float, ...] = (1.0,)
     angle_indices: tuple[int, ...] = ()
     policy_inputs: tuple[int, ...] | None = None
     dynamics_inputs: tuple[int, ...] | None = None
@@ -127,4 +131,5 @@ class PilcoConfig:
 
     def cost(self) -> SaturatingCost:
         """The saturating cost in z-space (target state augmented)."""
-        return SaturatingCost(augment(np.asarray(self.cost_target, float), self.angle_indices), self.cost_weights)
+        return SaturatingCost(augment(np.asarray(self.cost_target, float), self.angle_indices), self.cost_weights,
+                              tuple(self.cost_widths))

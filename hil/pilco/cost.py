@@ -1,4 +1,9 @@
-"""Saturating cost ``c(z) = 1 - exp(-0.5 (z - z*)^T W (z - z*))`` and its moments under N(m, S)."""
+"""Saturating cost ``c(z) = 1 - exp(-0.5 (z - z*)^T W (z - z*))`` and its moments under N(m, S).
+
+A scale mixture (MATLAB PILCO's ``cost.width`` array, "summed together") averages the cost over
+widths ``w_k``, each with weights ``W / w_k^2``: the wide term has a slope far from the target, the
+narrow one near it, where a single wide cost is flat to errors that still matter.
+"""
 
 from __future__ import annotations
 
@@ -13,7 +18,8 @@ from hil.pilco.errors import ConfigError
 
 @dataclass(frozen=True)
 class SaturatingCost:
-    """Target z* (K,) and PSD weight matrix W (K, K), both in the cost space (see propagate).
+    """Target z* (K,), PSD weight matrix W (K, K), both in the cost space (see propagate), and the
+    widths of the scale mixture (``(1.0,)``: the plain cost with W).
 
     With angle states the cost space is ``[x, sin x_a, cos x_a]``; :func:`hil.pilco.policy_file.augment`
     maps a target state into it.
@@ -21,6 +27,7 @@ class SaturatingCost:
 
     target: np.ndarray
     weights: np.ndarray
+    widths: tuple[float, ...] = (1.0,)
 
     def __post_init__(self) -> None:
         t = np.asarray(self.target, dtype=np.float64)
@@ -29,13 +36,23 @@ class SaturatingCost:
             raise ConfigError(f"cost target (K,) and weights (K, K) disagree: {t.shape} vs {w.shape}")
         if not np.allclose(w, w.T) or np.linalg.eigvalsh(0.5 * (w + w.T))[0] < -1e-12:
             raise ConfigError("cost weights must be symmetric positive semi-definite")
+        widths = tuple(float(x) for x in np.atleast_1d(self.widths))
+        if not widths or not all(np.isfinite(x) and x > 0 for x in widths):
+            raise ConfigError(f"cost widths must be one or more finite numbers > 0, got {self.widths}")
         object.__setattr__(self, "target", t)
         object.__setattr__(self, "weights", w)
+        object.__setattr__(self, "widths", widths)
+
+    @property
+    def weight_stack(self) -> np.ndarray:
+        """(n_widths, K, K): W / w_k^2 for each width, what the rollouts take."""
+        return np.stack([self.weights / w**2 for w in self.widths])
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
-        """Cost at deterministic points z (..., K) (numpy)."""
+        """Cost at deterministic points z (..., K) (numpy), averaged over the widths."""
         d = np.asarray(z, float) - self.target
-        return 1.0 - np.exp(-0.5 * np.einsum("...i,ij,...j->...", d, self.weights, d))
+        quad = np.einsum("...i,ij,...j->...", d, self.weights, d)
+        return 1.0 - np.mean([np.exp(-0.5 * quad / w**2) for w in self.widths], axis=0)
 
 
 def _expected_exp(d: Any, s: Any, w: Any) -> Any:
@@ -48,14 +65,21 @@ def _expected_exp(d: Any, s: Any, w: Any) -> Any:
 
 
 def saturating_cost_moments(m: Any, s: Any, target: Any, weights: Any) -> tuple[Any, Any]:
-    """Mean and variance of the saturating cost at z ~ N(m, S).
+    """Mean and variance of the saturating cost at z ~ N(m, S), or of the average of several.
 
     Args:
-        m: (K,), s: (K, K), target: (K,), weights: (K, K).
+        m: (K,), s: (K, K), target: (K,); weights: (K, K), or (n, K, K) for the mean of n costs.
     Returns:
-        (E[c], Var[c]); ``E[c^2]`` uses the same formula with 2W.
+        (E[c], Var[c]). A product of two exponentials is one with the summed weights, so
+        ``E[c_k c_l]`` uses the same formula with ``W_k + W_l`` (2W for one cost).
     """
     d = m - target
-    e1 = _expected_exp(d, s, weights)
-    e2 = _expected_exp(d, s, 2.0 * weights)
-    return 1.0 - e1, e2 - e1 * e1
+    stack = weights if weights.ndim == 3 else weights[None]
+    n = stack.shape[0]
+    e = [_expected_exp(d, s, stack[k]) for k in range(n)]
+    var = 0.0
+    for k in range(n):
+        for j in range(k, n):
+            cov = _expected_exp(d, s, stack[k] + stack[j]) - e[k] * e[j]
+            var = var + (cov if j == k else 2.0 * cov)
+    return 1.0 - sum(e) / n, var / n**2

@@ -63,7 +63,7 @@ class PilcoLearner:
             np.asarray(config.init_mean, float),
             np.asarray(config.init_cov, float),
             self.cost.target,
-            self.cost.weights,
+            self.cost.weight_stack,
             tuple(config.state_limits),
             config.limit_weight,
             None if config.obs_noise is None else np.asarray(config.obs_noise, float),

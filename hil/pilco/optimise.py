@@ -86,6 +86,9 @@ def loop_arrays(
 ) -> LoopArrays:
     """Validate shapes and the initial covariance, and convert to JAX arrays.
 
+    ``cost_weights``: W (Dz, Dz), or one W per width of a scale mixture (n, Dz, Dz)
+    (:attr:`~hil.pilco.cost.SaturatingCost.weight_stack`); the arrays hold the stack.
+
     ``state_limits``: (state index, low, high) boxes whose predicted probability of being left is
     added to the return with ``limit_weight`` per step (a soft constraint; +-inf for one-sided).
     ``obs_noise``: (D,) variance of the measurement noise on the state the policy sees (None: 0).
@@ -100,11 +103,14 @@ def loop_arrays(
         "init_mean": (np.shape(init_mean), (d,)),
         "init_cov": (np.shape(init_cov), (d, d)),
         "cost_target": (np.shape(cost_target), (dz,)),
-        "cost_weights": (np.shape(cost_weights), (dz, dz)),
     }
     for name, (got, want) in shapes.items():
         if got != want:
             raise ConfigError(f"{name} has shape {got}, expected {want}")
+    weights = np.asarray(cost_weights, float)
+    stack = weights[None] if weights.ndim == 2 else weights
+    if stack.ndim != 3 or not len(stack) or stack.shape[1:] != (dz, dz):
+        raise ConfigError(f"cost_weights has shape {weights.shape}, expected ({dz}, {dz}) or (n, {dz}, {dz})")
     cov = check_pd_np(init_cov, what="initial state covariance")
     low, high = np.full(d, -OPEN_LIMIT), np.full(d, OPEN_LIMIT)
     for i, lo, hi in state_limits:
@@ -116,7 +122,7 @@ def loop_arrays(
     noise = np.zeros(d) if obs_noise is None else np.asarray(obs_noise, float)
     if noise.shape != (d,) or not np.all(np.isfinite(noise) & (noise >= 0)):
         raise ConfigError(f"obs_noise must be {d} finite variances >= 0, got {noise}")
-    arrays = (u_max, init_mean, cov, cost_target, cost_weights, low, high, limit_weight, noise, 0.0)
+    arrays = (u_max, init_mean, cov, cost_target, stack, low, high, limit_weight, noise, 0.0)
     return LoopArrays(*(jnp.asarray(a, dtype=jnp.float64) for a in arrays))
 
 

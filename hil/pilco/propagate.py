@@ -83,7 +83,8 @@ class RolloutSpec:
 
 
 class LoopArrays(NamedTuple):
-    """Array inputs of a rollout: u_max (F,), init mean (D,), init cov (D, D), cost target (Dz,), W (Dz, Dz),
+    """Array inputs of a rollout: u_max (F,), init mean (D,), init cov (D, D), cost target (Dz,), W per
+    width of the cost's scale mixture (n, Dz, Dz),
     state limits (D,) and their weight, the variance of the policy's measurement noise (D,), and a
     variance (scalar) added to every predicted state covariance (0; a retry after a non-finite return
     raises it, see :func:`with_cov_jitter`)."""

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from hil.pilco._jax import jax, jnp
 from hil.pilco.cost import SaturatingCost, saturating_cost_moments
+from hil.pilco.errors import ConfigError
 from hil.pilco.policy import LinearPolicy, RBFPolicy, action_moments
 from hil.pilco.policy_file import NumpyPolicy
 
@@ -87,3 +89,29 @@ def test_saturating_cost_mean_and_variance_match_monte_carlo() -> None:
     mc_close(c, np.array(mean), "cost mean")
     mc_close((c - mean) ** 2, np.array(var), "cost variance")
     assert 0.0 < mean < 1.0 and var > 0.0
+
+
+def test_a_scale_mixture_of_costs_matches_monte_carlo_and_one_width_is_the_plain_cost() -> None:
+    """The mixture's mean and variance (the cross terms between widths included) against samples;
+    the one-width mixture is exactly the plain cost; the narrow term still has a slope where the
+    wide one is flat."""
+    rng = np.random.default_rng(9)
+    target, w = np.zeros(2), np.diag([1.0, 4.0])
+    mixture = SaturatingCost(target, w, (1.0, 0.1))
+    m, s = np.array([0.05, -0.02]), random_spd(rng, 2, 0.03)
+    moments = jax.jit(saturating_cost_moments)
+    mean, var = (float(v) for v in moments(jnp.asarray(m), jnp.asarray(s), jnp.asarray(target),
+                                            jnp.asarray(mixture.weight_stack)))
+    c = mixture(rng.multivariate_normal(m, s, size=N_MC))
+    mc_close(c, np.array(mean), "mixture mean")
+    mc_close((c - mean) ** 2, np.array(var), "mixture variance")
+    plain = [float(v) for v in moments(jnp.asarray(m), jnp.asarray(s), jnp.asarray(target), jnp.asarray(w))]
+    single = [float(v) for v in moments(jnp.asarray(m), jnp.asarray(s), jnp.asarray(target),
+                                        jnp.asarray(SaturatingCost(target, w).weight_stack))]
+    assert single == plain
+    slope = jax.grad(lambda x, ws: moments(x, jnp.asarray(s) * 0.0, jnp.asarray(target), ws)[0])
+    wide, both = (float(jnp.linalg.norm(slope(jnp.asarray(m), jnp.asarray(ws))))
+                  for ws in (w[None], mixture.weight_stack))
+    assert both > 10.0 * wide, "near the target the narrow width gives the slope"
+    with pytest.raises(ConfigError, match="widths"):
+        SaturatingCost(target, w, (1.0, 0.0))
