@@ -9,6 +9,7 @@ import numpy as np
 
 from firmware_iface.messages import ActuatorCommand
 from hil.navstate import NavState
+from hil.pilco.cost import SaturatingCost
 from hil.safety.config import EnvelopeConfig
 from hil.scenario import Scenario
 from hil.errors import ConfigError
@@ -77,6 +78,7 @@ class LearningSpec:
         dt_s: control period, s.
         cost_weights: diagonal weights of the saturating cost on the state (1/unit^2).
         cost_target: the cost's target state.
+        cost_widths: the widths of the cost's scale mixture (:class:`hil.pilco.cost.SaturatingCost`).
         sparse_limit: above this many transitions the dynamics GP goes sparse (FITC).
         policy_kind: ``rbf`` or ``linear`` (the scenario's [policy] policy_kind).
         n_inducing: inducing points of the FITC model above ``sparse_limit``.
@@ -105,6 +107,7 @@ class LearningSpec:
     cost_weights: tuple[float, ...]
     cost_target: tuple[float, ...]
     sparse_limit: int
+    cost_widths: tuple[float, ...] = (1.0,)
     angle_indices: tuple[int, ...] = ()
     policy_kind: str = "rbf"
     n_inducing: int = 200
@@ -220,6 +223,7 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         dt_s=1.0 / scenario.control_rate_hz,
         cost_weights=tuple(pol.cost_weights) + (0.0,) * len(extras),
         cost_target=tuple(pol.cost_target) + (0.0,) * len(extras),
+        cost_widths=tuple(pol.cost_widths),
         sparse_limit=pol.sparse_gp_limit,
         angle_indices=angles,
         policy_kind=pol.policy_kind,
@@ -271,7 +275,12 @@ def memory_columns(actions: np.ndarray, spec: LearningSpec) -> dict[str, np.ndar
 
 
 def saturating_cost(states: np.ndarray, spec: LearningSpec) -> np.ndarray:
-    """Per-step cost 1 - exp(-1/2 (x - z)^T W (x - z)) of states (N, D) (numpy, for real episodes)."""
-    d = np.asarray(states, float) - np.asarray(spec.cost_target)
-    return 1.0 - np.exp(-0.5 * np.sum(d * d * np.asarray(spec.cost_weights), axis=1))
+    """Per-step cost of states (N, D): PILCO's saturating cost, the one the policy search predicts
+    (numpy, for real episodes)."""
+    return training_cost(spec)(np.asarray(states, float))
 
+
+def training_cost(spec: LearningSpec) -> SaturatingCost:
+    """The saturating cost of the learning problem: diagonal weights, target, widths."""
+    return SaturatingCost(np.asarray(spec.cost_target, float), np.diag(np.asarray(spec.cost_weights, float)),
+                          tuple(spec.cost_widths))

@@ -107,7 +107,7 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         state_dim=spec.state_dim, action_dim=spec.action_dim, horizon=spec.horizon,
         u_max=np.ones(spec.action_dim), init_mean=init_mean, init_cov=init_cov,
         cost_target=np.asarray(spec.cost_target, float),
-        cost_weights=np.diag(np.asarray(spec.cost_weights, float)),
+        cost_weights=np.diag(np.asarray(spec.cost_weights, float)), cost_widths=tuple(spec.cost_widths),
         state_limits=tuple((lim.index, lim.low, lim.high) for lim in (limits or [])), limit_weight=limit_weight,
         policy_inputs=spec.policy_inputs, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres,
         policy_maxiter=recipe.policy_iterations, seed=seed,

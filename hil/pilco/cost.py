@@ -3,6 +3,9 @@
 A scale mixture (MATLAB PILCO's ``cost.width`` array, "summed together") averages the cost over
 widths ``w_k``, each with weights ``W / w_k^2``: the wide term has a slope far from the target, the
 narrow one near it, where a single wide cost is flat to errors that still matter.
+
+:class:`SaturatingCost` is numpy only (flown dives are scored with it, JAX not loaded); the moments
+import JAX when first called.
 """
 
 from __future__ import annotations
@@ -12,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from hil.pilco._jax import jnp
 from hil.pilco.errors import ConfigError
 
 
@@ -57,6 +59,8 @@ class SaturatingCost:
 
 def _expected_exp(d: Any, s: Any, w: Any) -> Any:
     """``E[exp(-0.5 (z - z*)^T W (z - z*))] = |I + S W|^-1/2 exp(-0.5 d^T W (I + S W)^-1 d)``."""
+    from hil.pilco._jax import jnp
+
     k = d.shape[0]
     a = jnp.eye(k) + s @ w
     wa = jnp.linalg.solve(a.T, w.T).T  # W (I + S W)^-1, symmetric

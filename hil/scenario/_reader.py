@@ -266,6 +266,7 @@ def _read_policy(sec: Section, guidance_states: tuple[str, ...]) -> PolicySpec:
         bias_limit_rad=_read_bias_limit(sec, len(actions)) if sec.has("bias_limit_deg") else None,
         policy_squash=sec.text("policy_squash", "sin", choices=("sin", "sat", "sin_clip")),
         channels=_read_channels(sec, actions, state + EXTRA_STATE_NAMES + memory) if sec.has("channels") else None,
+        cost_widths=sec.vector("cost_widths", default=[1.0]),
     )  # fmt: skip
     sec.close()
     fin_max = math.degrees(MAX_FIN_ANGLE_RAD)
@@ -280,6 +281,8 @@ def _read_policy(sec: Section, guidance_states: tuple[str, ...]) -> PolicySpec:
         raise sec.fail("channels", "channels restrict a linear policy's gains: they need policy_kind = \"linear\"")
     if any(w < 0.0 for w in spec.cost_weights):
         raise sec.fail("cost_weights", "weights must be >= 0")
+    if not spec.cost_widths or not all(w > 0.0 for w in spec.cost_widths):
+        raise sec.fail("cost_widths", "need one or more widths, each > 0")
     return spec
 
 

@@ -96,6 +96,11 @@ def test_dataset_from_a_real_dive_matches_the_log(explore_log: Path, spec) -> No
     assert np.allclose(x1[:-1, 1:], x0[1:, 1:]), "x' of one transition is x of the next (non-angle entries)"
     cost = saturating_cost(data.states, spec)
     assert np.all((0 <= cost) & (cost <= 1))
+    # a scale mixture scores a flown dive as the mean of its widths' costs, as the search predicts it
+    mixed = dataclasses.replace(spec, cost_widths=(1.0, 0.1))
+    narrow = dataclasses.replace(spec, cost_weights=tuple(w / 0.1**2 for w in spec.cost_weights))
+    np.testing.assert_allclose(saturating_cost(data.states, mixed),
+                               0.5 * (cost + saturating_cost(data.states, narrow)), rtol=1e-12)
 
 
 @pytest.fixture(scope="module")
