@@ -138,74 +138,64 @@ _GL = np.polynomial.legendre.leggauss(32)
 _REACH = 8.0  # sd: the normal's mass beyond it is below 1e-15
 
 
-def _gauss_legendre(z_lo: Any, z_hi: Any, mu: Any, sd: Any) -> tuple[Any, Any]:
-    """Nodes x (..., n) of ``mu + sd z`` for z on [z_lo, z_hi], weights times the N(mu, sd^2) density.
-
-    The interval is set in standard units so that a tiny sd loses no digits to ``hi - lo``.
-    """
+def _gauss_legendre(z_lo: Any, z_hi: Any) -> tuple[Any, Any]:
+    """Nodes z (..., n) on [z_lo, z_hi] in standard units and their weights times the standard
+    normal density (standard units, so that a tiny sd loses no digits to ``hi - lo``)."""
     half, mid = 0.5 * (z_hi - z_lo), 0.5 * (z_hi + z_lo)
     z = mid[..., None] + half[..., None] * _GL[0]
-    w = half[..., None] * _GL[1] * jnp.exp(-0.5 * z * z) / np.sqrt(2.0 * np.pi)
-    return mu[..., None] + sd[..., None] * z, w
+    return z, half[..., None] * _GL[1] * jnp.exp(-0.5 * z * z) / np.sqrt(2.0 * np.pi)
 
 
-def _window_moments(mu: Any, sd: Any) -> tuple[Any, Any, Any]:
-    """E[g], E[g^2] and E[g'] of ``g = sin(clip(x, -pi/2, pi/2))`` for x ~ N(mu, sd^2), elementwise.
-
-    Gauss-Legendre over the clip window's part within reach of the mean, and the tails, where g is
-    constant, from the normal CDF: exact to quadrature error however wide the input is. (Gauss-
-    Hermite nodes spread with sd: at a few rad only one or two fell inside the window, the variance
-    and slope came out inconsistent and a rollout's joint state-action covariance indefinite.)
-    """
-    a = np.pi / 2
-    z_lo, z_hi = (-a - mu) / sd, (a - mu) / sd
-    x, w = _gauss_legendre(jnp.clip(z_lo, -_REACH, _REACH), jnp.clip(z_hi, -_REACH, _REACH), mu, sd)
-    p_hi, p_lo = jax.scipy.stats.norm.cdf(-z_hi), jax.scipy.stats.norm.cdf(z_lo)
-    sin_x = jnp.sin(x)
-    mean = jnp.sum(w * sin_x, -1) + p_hi - p_lo
-    second = jnp.sum(w * sin_x * sin_x, -1) + p_hi + p_lo
-    return mean, second, jnp.sum(w * jnp.cos(x), -1)
-
-
-def _pair_moment(mi: Any, sdi: Any, mj: Any, sdj: Any, sij: Any) -> Any:
-    """E[g(x_i) g(x_j)] for a Gaussian pair: the outer expectation over x_i piecewise (below, inside
-    and above the clip window, where g is -1, sin and +1), the inner one over x_j | x_i in closed
-    window form. The correlation is clamped to [-1, 1]: a rollout's covariance may be a little
-    indefinite."""
-    r = _REACH
-    z_lo, z_hi = jnp.clip((-np.pi / 2 - mi) / sdi, -r, r), jnp.clip((np.pi / 2 - mi) / sdi, -r, r)
-    edges = [(-r, z_lo), (z_lo, z_hi), (z_hi, r)]
-    c = jnp.clip(sij / sdi, -sdj, sdj)  # L21 of the pair's Cholesky factor
-    b = jnp.sqrt(jnp.maximum(sdj**2 - c * c, 1e-18))
-    total = 0.0
-    for left, right in edges:
-        x, w = _gauss_legendre(jnp.asarray(left), jnp.asarray(right), mi, sdi)
-        inner = _window_moments(mj + c * (x - mi) / sdi, jnp.broadcast_to(b, x.shape))[0]
-        total = total + jnp.sum(w * _clipped_sin(x) * inner)
-    return total
-
-
-def _clipped_sin(x: Any) -> Any:
-    return jnp.sin(jnp.clip(x, -np.pi / 2, np.pi / 2))
+_ORDER = 12  # Hermite terms of the pair covariances; the rest of each variance goes on the diagonal
 
 
 def clipped_sin_moments(m: Any, s: Any, u_max: Any) -> Moments:
     """Saturation ``u = u_max sin(clip(x, -pi/2, pi/2))`` of an (F,) Gaussian, by quadrature.
 
     The sine without the clip turns back past its peak; clipped, it holds the full action there
-    (monotonic), and has no closed-form moments. The map is elementwise, so each mean, variance and
-    ``C = diag(E[u'])`` (Stein's lemma; the map is Lipschitz) is a 1-D quadrature of its marginal,
-    and each covariance a nested one of its pair.
+    (monotonic), and has no closed-form moments. The map is elementwise:
+    - each mean, variance and slope ``E[g']`` (``C = diag(E[u'])``, Stein's lemma) is a 1-D
+      Gauss-Legendre quadrature over the part of the clip window within reach of the mean, the
+      flat tails' mass from the normal CDF; exact to quadrature error however wide the input.
+      (Gauss-Hermite nodes spread with the sd: at a few rad one or two fell inside the window, the
+      variance and slope came out inconsistent and a rollout's state-action covariance indefinite.)
+    - each covariance is Mehler's expansion, ``sum_k rho^k / k! A_ik A_jk`` with the Hermite
+      coefficients ``A_ik = E[g_i He_k(z_i)]`` from the same nodes (the tails in closed form) and
+      ``A_i1 = sd_i E[g_i']``. Every term is positive semi-definite, the truncated rest of each
+      variance is added on the diagonal, and the first term is ``C^T S C``: the joint covariance of
+      input and output is positive semi-definite by construction.
     """
-    f = m.shape[0]
+    a = np.pi / 2
     sd = jnp.sqrt(jnp.maximum(jnp.diag(s), 1e-18))
-    mean, second, slope = _window_moments(m, sd)
-    cov = jnp.diag(u_max**2 * jnp.maximum(second - mean * mean, 0.0))
-    for i in range(f):
-        for j in range(i + 1, f):
-            e = u_max[i] * u_max[j] * (_pair_moment(m[i], sd[i], m[j], sd[j], s[i, j]) - mean[i] * mean[j])
-            cov = cov.at[i, j].set(e).at[j, i].set(e)
-    return u_max * mean, cov, jnp.diag(u_max * slope)
+    z_lo, z_hi = (-a - m) / sd, (a - m) / sd
+    z, w = _gauss_legendre(jnp.clip(z_lo, -_REACH, _REACH), jnp.clip(z_hi, -_REACH, _REACH))
+    sin_x = jnp.sin(m[:, None] + sd[:, None] * z)
+    p_hi, p_lo = jax.scipy.stats.norm.cdf(-z_hi), jax.scipy.stats.norm.cdf(z_lo)
+    mean = jnp.sum(w * sin_x, -1) + p_hi - p_lo
+    var = jnp.maximum(jnp.sum(w * sin_x * sin_x, -1) + p_hi + p_lo - mean * mean, 0.0)
+    slope = jnp.sum(w * jnp.cos(m[:, None] + sd[:, None] * z), -1)
+    # Hermite coefficients: inside the window by the nodes; a tail where g = +-1 contributes
+    # He_{k-1}(z_edge) phi(z_edge) (the tail integral of He_k phi), on either side with a plus sign.
+    edges = jnp.clip(jnp.stack([z_lo, z_hi]), -30.0, 30.0)
+    phi = jnp.exp(-0.5 * edges * edges) / np.sqrt(2.0 * np.pi)
+    he_prev, he = jnp.ones_like(z), z  # He_0, He_1 at the nodes
+    edge_prev, edge = jnp.ones_like(edges), edges  # He_0, He_1 at the window's edges
+    eye = jnp.eye(m.shape[0], dtype=bool)
+    rho = jnp.where(eye, 1.0, jnp.clip(s / (sd[:, None] * sd[None, :]), -1.0, 1.0))
+    coef = sd * slope  # A_1 = E[g z] = sd E[g']
+    cov = jnp.outer(coef, coef) * rho
+    diag = coef * coef
+    factorial = 1.0
+    for k in range(2, _ORDER + 1):
+        he_prev, he = he, z * he - (k - 1) * he_prev
+        coef = jnp.sum(w * he * sin_x, -1) + jnp.sum(edge * phi, 0)  # edge holds He_{k-1}
+        edge_prev, edge = edge, edges * edge - (k - 1) * edge_prev
+        factorial *= k
+        cov = cov + jnp.outer(coef, coef) * rho**k / factorial
+        diag = diag + coef * coef / factorial
+    cov = cov + jnp.diag(jnp.maximum(var - diag, 0.0))  # the variance beyond the truncation
+    scale = jnp.outer(u_max, u_max)
+    return u_max * mean, scale * cov, jnp.diag(u_max * slope)
 
 
 def sat_moments(m: Any, s: Any, u_max: Any) -> Moments:

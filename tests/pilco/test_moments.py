@@ -115,14 +115,17 @@ def test_clipped_sine_holds_its_peak_where_the_sine_turns_back() -> None:
     assert np.all(np.isfinite(np.asarray(cov))) and np.all(np.isfinite(np.asarray(c)))
 
 
-def test_clipped_sine_moments_stay_consistent_when_the_input_is_wide() -> None:
-    """Pre-squash sd of several rad (a steep gain on a wide state, as in a depth rollout): the mean,
-    variance and slope still match Monte Carlo, and the joint covariance of input and output stays
-    positive semi-definite (with few quadrature nodes inside the clip window it went indefinite,
-    and the next rollout step was NaN)."""
+@pytest.mark.parametrize("s", [np.array([[22.0, 3.0], [3.0, 4.0]]),  # sd 4.7 and 2 rad
+                               np.array([[4.0, 3.996], [3.996, 4.0]])],  # correlation 0.999
+                         ids=["wide", "wide-and-correlated"])
+def test_clipped_sine_moments_stay_consistent_when_the_input_is_wide(s: np.ndarray) -> None:
+    """Pre-squash sd of several rad (a steep gain on a wide state, as in a depth rollout): the
+    moments still match Monte Carlo, and the joint covariance of input and output stays positive
+    semi-definite (with few quadrature nodes inside the clip window it went indefinite, and the
+    next rollout step was NaN); also where the two inputs are all but perfectly correlated, where
+    the pair's expansion converges slowest."""
     rng = np.random.default_rng(5)
     m = np.array([1.4, -3.0])
-    s = np.array([[22.0, 3.0], [3.0, 4.0]])  # sd 4.7 and 2 rad
     u_max = np.array([1.0, 0.5])
     mean, cov, c = _np(*jax.jit(clipped_sin_moments)(jnp.asarray(m), jnp.asarray(s), jnp.asarray(u_max)))
     x = rng.multivariate_normal(m, s, size=N_MC)
