@@ -23,6 +23,7 @@ its best completed test, else its best test) with ``hil dive``; the figures land
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import re
 import subprocess
@@ -36,6 +37,7 @@ from firmware_iface.messages import ActuatorCommand
 from hil.scenario import load_scenario
 from sim.plant import Plant
 
+@functools.cache
 def top_speed_m_s() -> float:
     """The hull's top speed: steady surge at full propeller in straight flight at constant depth
     (the SIL plant, fins held by a pitch-and-depth loop; 300 s from 0.5 m/s)."""
@@ -149,7 +151,6 @@ def main() -> None:
             if name == "depth":
                 summary["_depth3"] = depth3(run, summary, seed)
             summaries.setdefault(name, []).append(summary)
-    top_speed = top_speed_m_s()
     print()
     print(f"learning campaigns, {args.seeds} seeds, {args.episodes} learning dives each; median [min, max]")
     print(f"{'scenario':>9} {'metric':>15} {'PID':>28} {'PILCO best tested':>28} {'best completed test':>28} "
@@ -180,9 +181,9 @@ def main() -> None:
               f"{', '.join('-' if x is None else f'{x:.2f}' for x in ratios)}; below the PID on "
               f"{sum(x is not None and x < 1.0 for x in ratios)}/{len(rows)}; median {spread(ratios)}")
         if metric == "arrival_time_s":
-            floor = physical_minimum_s(name, top_speed)
+            floor = physical_minimum_s(name, top_speed_m_s())
             print(f"{'':>9} {'':>15} physical minimum {floor:.1f} s (the course straight, at the top speed "
-                  f"{top_speed:.3f} m/s); best / minimum per seed: "
+                  f"{top_speed_m_s():.3f} m/s); best / minimum per seed: "
                   f"{', '.join('-' if b is None else f'{b / floor:.2f}' for b in best)}")
         three = [r["_depth3"] for r in rows if r.get("_depth3")]
         if three:

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from hil.learning.spec import BreachLimit, LearningSpec
+from hil.learning.spec import BreachLimit, LearningSpec, training_cost
 from hil.scenario.recipe import Recipe
 from hil.pilco.calibration import predict_held_out
 from hil.pilco.config import PilcoConfig
@@ -103,11 +103,11 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
     """The PILCO settings for a scenario (sparse above the scenario's limit; limits penalised if weighted;
     ``obs_noise``: (D,) variance of the noise on the state the policy acts on; ``gp_restarts``: 0 when
     the fit starts from the previous hyperparameters, already a good basin)."""
+    cost = training_cost(spec)
     return PilcoConfig(
         state_dim=spec.state_dim, action_dim=spec.action_dim, horizon=spec.horizon,
         u_max=np.ones(spec.action_dim), init_mean=init_mean, init_cov=init_cov,
-        cost_target=np.asarray(spec.cost_target, float),
-        cost_weights=np.diag(np.asarray(spec.cost_weights, float)), cost_widths=tuple(spec.cost_widths),
+        cost_target=cost.target, cost_weights=cost.weights, cost_widths=cost.widths,
         state_limits=tuple((lim.index, lim.low, lim.high) for lim in (limits or [])), limit_weight=limit_weight,
         policy_inputs=spec.policy_inputs, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres,
         policy_maxiter=recipe.policy_iterations, seed=seed,

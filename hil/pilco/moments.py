@@ -169,11 +169,12 @@ def clipped_sin_moments(m: Any, s: Any, u_max: Any) -> Moments:
     sd = jnp.sqrt(jnp.maximum(jnp.diag(s), 1e-18))
     z_lo, z_hi = (-a - m) / sd, (a - m) / sd
     z, w = _gauss_legendre(jnp.clip(z_lo, -_REACH, _REACH), jnp.clip(z_hi, -_REACH, _REACH))
-    sin_x = jnp.sin(m[:, None] + sd[:, None] * z)
+    x = m[:, None] + sd[:, None] * z
+    sin_x = jnp.sin(x)
     p_hi, p_lo = jax.scipy.stats.norm.cdf(-z_hi), jax.scipy.stats.norm.cdf(z_lo)
     mean = jnp.sum(w * sin_x, -1) + p_hi - p_lo
     var = jnp.maximum(jnp.sum(w * sin_x * sin_x, -1) + p_hi + p_lo - mean * mean, 0.0)
-    slope = jnp.sum(w * jnp.cos(m[:, None] + sd[:, None] * z), -1)
+    slope = jnp.sum(w * jnp.cos(x), -1)
     # Hermite coefficients: inside the window by the nodes; a tail where g = +-1 contributes
     # He_{k-1}(z_edge) phi(z_edge) (the tail integral of He_k phi), on either side with a plus sign.
     edges = jnp.clip(jnp.stack([z_lo, z_hi]), -30.0, 30.0)
