@@ -288,7 +288,9 @@ def train_command(run_dir: Path, envelope_file: Path | None, as_json: bool) -> N
                + ", ".join(f"{k} {v:.3f}" for k, v in report.held_out_smse.items()))
     click.echo(f"  predicted cost {report.predicted_cost:.2f} +/- {report.predicted_cost_std:.2f}, "
                f"breach probability {report.breach_probability:.3f}{' (refused)' if report.refused else ''}")
-    click.echo(f"  fit {report.fit_seconds:.1f} s, optimisation {report.optimise_seconds:.1f} s, total {report.total_seconds:.1f} s")
+    compiling = f" (compiling {report.compile_seconds:.1f} s)" if report.compile_seconds else ""
+    click.echo(f"  fit {report.fit_seconds:.1f} s, optimisation {report.optimise_seconds:.1f} s{compiling}, "
+               f"total {report.total_seconds:.1f} s")
     for check in report.calibration:
         click.echo(f"  held out {check['name']}: predicted {check['predicted']:.2f} +/- {check['predicted_std']:.2f}, "
                    f"flown {check['flown']:.2f} (z {check['z']:+.1f})")

@@ -30,6 +30,7 @@ class FeatureController:
         self._prev_action = spec.actions.neutral()
         self._lag = spec.actions.neutral()
         self._lag_gain = lag_gain(spec)
+        self._integral = np.zeros(len(spec.integrators))
 
     def reset(self) -> None:
         """Restart the guidance (first target, path time zero)."""
@@ -37,6 +38,7 @@ class FeatureController:
         self._internals = {}
         self._prev_action = self.spec.actions.neutral()
         self._lag = self.spec.actions.neutral()
+        self._integral = np.zeros(len(self.spec.integrators))
 
     @property
     def done(self) -> bool:
@@ -49,7 +51,9 @@ class FeatureController:
         A name is a guidance error (``e_psi``...), a NavState field (``q``, ``r``...), or
         ``prev.<action>``: the normalised action of the previous tick (the neutral command's at the
         first, which is what a disarmed vehicle had); ``lag.<action>``: its first-order lag
-        (``hil.learning.spec.memory_columns``).
+        (``hil.learning.spec.memory_columns``); ``int.<error>``: the error's integral over the ticks
+        before this one (``hil.learning.spec.integral_columns``). One call per tick: it advances
+        the integrals.
         """
         errors = self.guidance.update(t, state).errors()
         prev = dict(zip(self.spec.actions.names, self._prev_action))
@@ -62,9 +66,16 @@ class FeatureController:
                 values.append(prev[n[5:]])
             elif n.startswith("lag."):
                 values.append(lag[n[4:]])
+            elif n.startswith("int."):
+                values.append(np.nan)  # below, once the errors are in
             else:
                 values.append(getattr(state, n))
-        return np.array(values)
+        x = np.array(values, float)
+        for k, (j, i, gain, decay) in enumerate(self.spec.integrators):
+            x[j] = self._integral[k]
+            if np.isfinite(x[i]):
+                self._integral[k] = decay * self._integral[k] + gain * x[i]
+        return x
 
     def action(self, x: np.ndarray) -> np.ndarray:
         """Normalised action in [-1, 1]^F for features x."""

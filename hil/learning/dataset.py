@@ -20,7 +20,13 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from firmware_iface.angles import wrap_angle
-from hil.learning.spec import LearningSpec, is_memory, memory_columns, saturating_cost
+from hil.learning.spec import (
+    LearningSpec,
+    integral_columns,
+    is_computed,
+    memory_columns,
+    saturating_cost,
+)
 from hil.logs import EpisodeLog, LogError, read_episode
 
 
@@ -75,6 +81,7 @@ def episode_data(path: Path, spec: LearningSpec, *, smooth: bool = True) -> Epis
         # dynamics depend on.
         for name, col in memory_columns(actions, spec).items():
             states[:, spec.state_names.index(name)] = col
+    _fill_integrals(states, spec)
     residual = np.zeros(spec.state_dim)
     if smooth:
         raw, states = states, smooth_features(states, spec)
@@ -84,6 +91,9 @@ def episode_data(path: Path, spec: LearningSpec, *, smooth: bool = True) -> Epis
         finite = np.isfinite(diff).all(axis=1)
         if finite.any():
             residual = np.mean(diff[finite] ** 2, axis=0)
+        # From the features the model learns from: the integrators' step is then exactly the one
+        # the rollout takes (the flight's integral of the raw error differs by the smoothing's residual).
+        _fill_integrals(states, spec)
     ok = np.isfinite(states).all(axis=1) & np.isfinite(actions).all(axis=1)
     n = int(np.sum(ok[:-1] & ok[1:])) if len(ok) > 1 else 0
     aborted = bool(log.results.get("aborted", False)) if log.results else True
@@ -91,6 +101,11 @@ def episode_data(path: Path, spec: LearningSpec, *, smooth: bool = True) -> Epis
     if aborted:
         note += f"; ended by {log.results.get('abort_limit') or 'an abort'}" if log.results else "; no results (killed)"
     return EpisodeData(path, states, actions, n, log.recovered, aborted, note, residual)
+
+
+def _fill_integrals(states: np.ndarray, spec: LearningSpec) -> None:
+    for name, col in integral_columns(states, spec).items():
+        states[:, spec.state_names.index(name)] = col
 
 
 def measurement_noise(infos: list[EpisodeData]) -> np.ndarray | None:
@@ -123,7 +138,7 @@ def _feature_columns(log: EpisodeLog, spec: LearningSpec) -> dict[str, np.ndarra
     at = {float(t): i for i, t in enumerate(np.asarray(filtered.get("t_s", []), float))}
     out: dict[str, np.ndarray] = {}
     for name in spec.state_names:
-        if is_memory(name):
+        if is_computed(name):
             out[name] = np.full(len(t_x), np.nan)
         elif f"x.{name}" in internals:
             out[name] = np.asarray(internals[f"x.{name}"], float)
@@ -140,7 +155,7 @@ def _feature_columns(log: EpisodeLog, spec: LearningSpec) -> dict[str, np.ndarra
 def smooth_features(states: np.ndarray, spec: LearningSpec) -> np.ndarray:
     """Zero-phase Savitzky-Golay smoothing (quadratic, ``spec.smoothing_s`` wide) of measured features.
 
-    ``prev.``/``lag.`` entries are computed from exact commands and stay as they are; angle errors are unwrapped
+    ``prev.``/``lag.``/``int.`` entries are computed, not measured, and stay as they are; angle errors are unwrapped
     before and wrapped after. Each finite run of at least a window's length is smoothed on its own
     (a NaN tick splits runs); shorter runs are left raw. ``smoothing_s <= 0`` turns it off.
     """
@@ -154,7 +169,7 @@ def smooth_features(states: np.ndarray, spec: LearningSpec) -> np.ndarray:
         if stop - start < window:
             continue
         for i, name in enumerate(spec.state_names):
-            if is_memory(name):
+            if is_computed(name):
                 continue
             col = out[start:stop, i]
             angle = i in spec.angle_indices

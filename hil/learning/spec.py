@@ -107,7 +107,7 @@ class LearningSpec:
     cost_weights: tuple[float, ...]
     cost_target: tuple[float, ...]
     sparse_limit: int
-    cost_widths: tuple[float, ...] = (1.0,)
+    cost_widths: tuple[float | tuple[float, ...], ...] = (1.0,)
     angle_indices: tuple[int, ...] = ()
     policy_kind: str = "rbf"
     n_inducing: int = 200
@@ -127,6 +127,13 @@ class LearningSpec:
     def action_dim(self) -> int:
         """F."""
         return len(self.actions.names)
+
+    @property
+    def integrators(self) -> tuple[tuple[int, int, float, float], ...]:
+        """The ``int.<name>`` features as PILCO integrator states: (state, source, dt, 1) each, i.e.
+        i' = i + dt x_source (:class:`hil.pilco.propagate.RolloutSpec`)."""
+        return tuple((k, self.state_names.index(n.split(".", 1)[1]), self.dt_s, 1.0)
+                     for k, n in enumerate(self.state_names) if is_integral(n))
 
     def breach_limits(self, pitch_limit_deg: float | None = None) -> list[BreachLimit]:
         """The envelope's limits expressed on the learned state (documented approximations).
@@ -194,7 +201,8 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
     if extra_state is None:
         extra_state = pol.extra_state if pol.extra_state is not None else DEFAULT_EXTRA_STATE
     extras = tuple(n for n in extra_state if n not in pol.state_names)
-    unknown_state = [n for n in extras if n not in NavState.FIELDS and not (is_memory(n) and n.split(".", 1)[1] in pol.actions)]
+    unknown_state = [n for n in extras if n not in NavState.FIELDS and not (is_memory(n) and n.split(".", 1)[1] in pol.actions)
+                     and not (is_integral(n) and n.split(".", 1)[1] in pol.state_names)]
     if unknown_state:
         raise LearningSpecError(f"extra state {unknown_state} is not a navigation state field")
     names = tuple(pol.state_names) + extras
@@ -223,7 +231,8 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         dt_s=1.0 / scenario.control_rate_hz,
         cost_weights=tuple(pol.cost_weights) + (0.0,) * len(extras),
         cost_target=tuple(pol.cost_target) + (0.0,) * len(extras),
-        cost_widths=tuple(pol.cost_widths),
+        # a per-state width covers the policy state; the extras have weight 0, any width will do
+        cost_widths=tuple(w + (1.0,) * len(extras) if isinstance(w, tuple) else w for w in pol.cost_widths),
         sparse_limit=pol.sparse_gp_limit,
         angle_indices=angles,
         policy_kind=pol.policy_kind,
@@ -240,6 +249,32 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
 def is_memory(name: str) -> bool:
     """True for a feature computed from the applied actions (``prev.<a>``, ``lag.<a>``), not measured."""
     return name.startswith(("prev.", "lag."))
+
+
+def is_integral(name: str) -> bool:
+    """True for ``int.<e>``: the running integral of the policy-state error ``e`` since the dive's start,
+    i_k = dt (e_0 + ... + e_(k-1)), the integral action a PID has and a static feedback lacks."""
+    return name.startswith("int.")
+
+
+def is_computed(name: str) -> bool:
+    """True for a feature the controller computes from others (memory or integral), not measured."""
+    return is_memory(name) or is_integral(name)
+
+
+def integral_columns(states: np.ndarray, spec: LearningSpec) -> dict[str, np.ndarray]:
+    """The ``int.`` features at each tick from the other features (N, D), as the controller
+    integrates them in flight (a non-finite tick adds nothing)."""
+    out: dict[str, np.ndarray] = {}
+    for j, i, gain, decay in spec.integrators:
+        source = np.asarray(states, float)[:, i]
+        col = np.empty(len(source))
+        level = 0.0
+        for k, e in enumerate(source):
+            col[k] = level
+            level = decay * level + (gain * e if np.isfinite(e) else 0.0)
+        out[spec.state_names[j]] = col
+    return out
 
 
 def lag_gain(spec: LearningSpec) -> float:

@@ -23,6 +23,7 @@ from hil.pilco.dataset import Dataset
 from hil.pilco.errors import NumericalError
 from hil.pilco.gp import GPFitConfig, GPHyperparameters, full_posterior
 from hil.pilco.learner import PilcoLearner
+from hil.pilco.optimise import compile_seconds
 from hil.pilco.posterior import predict_np
 
 HELD_OUT_FRACTION = 0.1
@@ -61,6 +62,9 @@ class TrainReport:
     calibration: list[dict[str, Any]] = field(default_factory=list)
     """Per held-out policy dive: the cost this training's model predicts for it without its
     transitions (``predicted`` +/- ``predicted_std``), the cost it flew and their z-score."""
+    compile_seconds: float = 0.0
+    """The part of ``optimise_seconds`` spent compiling rollout programs (a process's first training
+    of each shape); the time cap does not count it."""
     numerics: dict[str, int] = field(default_factory=dict)
     """Numerical trouble the training absorbed, as counts (``PilcoLearner.numerics``, over the first
     and the penalised optimisation): GP fits retried, non-finite evidence and policy trial points
@@ -109,7 +113,7 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         u_max=np.ones(spec.action_dim), init_mean=init_mean, init_cov=init_cov,
         cost_target=cost.target, cost_weights=cost.weights, cost_widths=cost.widths,
         state_limits=tuple((lim.index, lim.low, lim.high) for lim in (limits or [])), limit_weight=limit_weight,
-        policy_inputs=spec.policy_inputs, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres,
+        policy_inputs=spec.policy_inputs, integrators=spec.integrators, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres,
         policy_maxiter=recipe.policy_iterations, seed=seed,
         policy_time_budget=time_budget_s, policy_restarts=POLICY_RESTARTS, linear_bias_limit=spec.bias_limit,
         obs_noise=obs_noise, noise_gain_limit=NOISE_GAIN_LIMIT, policy_squash=spec.policy_squash,
@@ -223,13 +227,14 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
     rmse: dict[str, float] = {}
     smse: dict[str, float] = {}
     if held.any():
-        xin, y = full.model_data(learner.spec.angle_indices, learner.spec.dynamics_inputs)
+        outputs = learner.spec.model_outputs
+        xin, y = full.model_data(learner.spec.angle_indices, learner.spec.dynamics_inputs, outputs)
         support = np.flatnonzero(~held)
         if len(support) > HELD_OUT_MAX_SUPPORT:  # an exact GP on thousands of points would cost minutes
             support = np.random.default_rng([seed, 1]).choice(support, HELD_OUT_MAX_SUPPORT, replace=False)
         post = full_posterior(model.hyper, xin[support], y[support])
         pred, _ = predict_np(post, xin[held])
-        for i, name in enumerate(spec.state_names):
+        for i, name in enumerate(spec.state_names[k] for k in outputs):
             err = pred[:, i] - y[held, i]
             rmse[name] = float(np.sqrt(np.mean(err**2)))
             smse[name] = float(np.mean(err**2) / max(np.var(y[held, i]), 1e-12))
@@ -247,7 +252,7 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
     elif imitate is not None:
         learner.imitate(*imitate)
         notes.append(f"policy started from a least-squares fit of {len(imitate[0])} demonstrated actions")
-    t_opt = time.perf_counter()
+    t_opt, compiled_before = time.perf_counter(), compile_seconds()
     res = learner.improve_policy()
     if learner.revived:
         notes.append(f"actions {', '.join(spec.actions.names[f] for f in learner.revived)} were saturated on one "
@@ -264,7 +269,8 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, penalised_recipe, seed=seed, limits=limits,
                                                       limit_weight=weight, obs_noise=obs_noise,
                                                       time_budget_s=None if budget is None else
-                                                      max(MIN_PENALISED_BUDGET_S, budget - res.seconds)), full)
+                                                      max(MIN_PENALISED_BUDGET_S, budget - (res.seconds - res.compile_seconds))),
+                                                      full)
         penalised_learner.model = model
         penalised_learner.params = learner.params
         penalised_learner.improve_policy()
@@ -275,7 +281,7 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         refused = p_breach > breach_threshold
         if refused:
             notes.append(f"still {p_breach:.3f} after the penalty: refused")
-    opt_s = time.perf_counter() - t_opt
+    opt_s, compile_s = time.perf_counter() - t_opt, compile_seconds() - compiled_before
     numerics = dict(learner.numerics)
     if penalised:
         for key, count in penalised_learner.numerics.items():
@@ -292,7 +298,7 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
         objective_end=res.value, penalised=penalised, refused=refused, notes=notes,
         policy_input_noise_sd={} if obs_noise is None else
         {n: float(math.sqrt(v)) for n, v in zip(spec.state_names, obs_noise)}, numerics=numerics,
-        calibration=calibration,
+        calibration=calibration, compile_seconds=compile_s,
     )  # fmt: skip
     return learner, report
 

@@ -52,7 +52,8 @@ def predict_held_out(learner: PilcoLearner, rows: np.ndarray, params: Params, in
     model = learner.model
     if model is None:
         raise ConfigError("fit_model() must be called before a held-out prediction")
-    x, y = learner.dataset.model_data(learner.spec.angle_indices, learner.spec.dynamics_index)
+    x, y = learner.dataset.model_data(learner.spec.angle_indices, learner.spec.dynamics_index,
+                                          learner.spec.model_outputs)
     keep = np.ones(len(x), bool)
     keep[np.asarray(rows, int)] = False
     if not keep.any():

@@ -23,15 +23,16 @@ class PilcoConfig:
         init_mean (D,), init_cov (D, D): initial-state distribution.
         cost_target: (D,) target state; cost_weights: (Dz, Dz) W in z = [x, sin x_a, cos x_a].
         cost_widths: the saturating cost's scale mixture: the per-step cost is the mean of the costs
-            with weights ``W / w^2`` for each width w (``(1.0,)``: the cost with W alone; see
-            :mod:`hil.pilco.cost`).
-        angle_indices, policy_inputs, dynamics_inputs, discount: see :class:`RolloutSpec`.
+            with weights ``W / w^2`` for each width w, a number or one per cost dimension (``(1.0,)``:
+            the cost with W alone; see :mod:`hil.pilco.cost`).
+        angle_indices, policy_inputs, dynamics_inputs, discount, integrators: see :class:`RolloutSpec`.
         policy_kind: "rbf" or "linear"; n_centres: RBF centres.
         policy_squash: saturation of the policy output, "sin" (``u_max sin u0``) or "sat" (MATLAB
             PILCO's gSat ``u_max (9 sin u0 + sin 3 u0) / 8``: full force over a wider band of u0).
         gp: GP fit settings (restarts, noise floor, curbs, sparse threshold, inducing points).
         policy_maxiter: L-BFGS-B iterations per improvement; policy_time_budget: optional wall-clock
-            cap (s) on one improvement.
+            cap (s) on one improvement, the seconds spent compiling not counted
+            (:class:`~hil.pilco.optimise.BudgetClock`).
         state_limits, limit_weight: (index, low, high) boxes on the state; the predicted probability
             of leaving them, times ``limit_weight``, is added to each step's expected cost (0: off).
         linear_gain_limit: for the linear policy, bound each gain so that one std of its input (in
@@ -83,11 +84,12 @@ class PilcoConfig:
     init_cov: Any
     cost_target: Any
     cost_weights: Any
-    cost_widths: tuple[float, ...] = (1.0,)
+    cost_widths: tuple[float | tuple[float, ...], ...] = (1.0,)
     angle_indices: tuple[int, ...] = ()
     policy_inputs: tuple[int, ...] | None = None
     dynamics_inputs: tuple[int, ...] | None = None
     discount: float = 1.0
+    integrators: tuple[tuple[int, int, float, float], ...] = ()
     dt: float | None = None
     policy_kind: str = "rbf"
     n_centres: int = 10
@@ -127,6 +129,7 @@ class PilcoConfig:
             self.policy_inputs,
             self.dynamics_inputs,
             self.discount,
+            tuple(tuple(e) for e in self.integrators),
         )
 
     def cost(self) -> SaturatingCost:

@@ -79,13 +79,18 @@ class Dataset:
         return np.concatenate(self._xn) if self._xn else np.zeros((0, self.state_dim))
 
     def model_data(
-        self, angle_indices: tuple[int, ...] = (), dynamics_inputs: tuple[int, ...] | None = None
+        self, angle_indices: tuple[int, ...] = (), dynamics_inputs: tuple[int, ...] | None = None,
+        outputs: tuple[int, ...] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """GP training data: inputs ``[z[dynamics_inputs], u]`` (N, Din + F), targets ``x_next - x`` (N, D).
+        """GP training data: inputs ``[z[dynamics_inputs], u]`` (N, Din + F), targets ``x_next - x`` (N, E)
+        of the states ``outputs``.
 
-        ``z = [x, sin x_a, cos x_a]``; ``dynamics_inputs`` defaults to all of z.
+        ``z = [x, sin x_a, cos x_a]``; ``dynamics_inputs`` defaults to all of z, ``outputs`` to all states.
         """
         x = self.states
         z = augment(x, angle_indices)
         idx = list(range(z.shape[1])) if dynamics_inputs is None else list(dynamics_inputs)
-        return np.hstack([z[:, idx], self.actions]), self.next_states - x
+        y = self.next_states - x
+        if outputs is not None:  # C order as before: numpy's reductions over it round by layout
+            y = np.ascontiguousarray(y[:, list(outputs)])
+        return np.hstack([z[:, idx], self.actions]), y

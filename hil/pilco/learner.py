@@ -166,7 +166,7 @@ class PilcoLearner:
         Raises:
             NumericalError: every retry failed too.
         """
-        x, y = self.dataset.model_data(self.spec.angle_indices, self.spec.dynamics_index)
+        x, y = self.dataset.model_data(self.spec.angle_indices, self.spec.dynamics_index, self.spec.model_outputs)
         if init is None and self.model is not None:
             init = self.model.hyper
         last: NumericalError | None = None

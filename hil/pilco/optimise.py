@@ -45,9 +45,49 @@ _batch_return = jax.jit(
 )
 
 
+_COMPILE = {"seconds": 0.0}
+
+
+def _call(fn: Any, *args: Any, **kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)`` for a jitted ``fn``; a call that added a program to its cache (a trace
+    and compile, or a load from the persistent cache) adds its duration to :func:`compile_seconds`."""
+    size = getattr(fn, "_cache_size", None)  # jax's jit cache; without it nothing counts as compiling
+    before = size() if size is not None else None
+    t = time.perf_counter()
+    out = jax.block_until_ready(fn(*args, **kwargs))
+    if before is not None and size() > before:
+        _COMPILE["seconds"] += time.perf_counter() - t
+    return out
+
+
+def compile_seconds() -> float:
+    """Seconds this process has spent in rollout calls that compiled (a running total)."""
+    return _COMPILE["seconds"]
+
+
+class BudgetClock:
+    """Seconds since it started, less those spent compiling meanwhile: a time budget bounds the
+    search, not the one-off compile of a process's first rollout of each shape."""
+
+    def __init__(self) -> None:
+        self._t0, self._c0 = time.perf_counter(), compile_seconds()
+
+    def elapsed(self) -> float:
+        """Search seconds so far (compiling excluded)."""
+        return time.perf_counter() - self._t0 - self.compiling()
+
+    def compiling(self) -> float:
+        """Seconds spent compiling since the start."""
+        return compile_seconds() - self._c0
+
+    def wall(self) -> float:
+        """Wall-clock seconds since the start."""
+        return time.perf_counter() - self._t0
+
+
 def return_and_grad(flat: Any, post: GPPosterior, arr: LoopArrays, *, policy: Policy, spec: RolloutSpec) -> Any:
     """(expected return, its gradient w.r.t. the flat parameters), both JAX arrays."""
-    (value, _), grad = _value_and_grad(flat, post, arr, policy=policy, spec=spec)
+    (value, _), grad = _call(_value_and_grad, flat, post, arr, policy=policy, spec=spec)
     return value, grad
 
 
@@ -59,6 +99,7 @@ class PolicyOptResult:
     a substitute, the best value plus 1e6). The learner's policy search fills the rest:
     ``restart`` (index of the start it optimised from, 0: the current parameters), ``stages`` (cost
     widths optimised in turn, the true cost last), ``retries`` (attempts after a non-finite return).
+    ``seconds`` is wall-clock time, ``compile_seconds`` the part of it spent compiling.
     """
 
     params: Params
@@ -71,6 +112,7 @@ class PolicyOptResult:
     restart: int = 0
     stages: tuple[float, ...] = (1.0,)
     retries: int = 0
+    compile_seconds: float = 0.0
 
 
 def loop_arrays(
@@ -127,10 +169,10 @@ def loop_arrays(
 
 
 def _check_model(post: GPPosterior, spec: RolloutSpec) -> None:
-    if post.n_outputs != spec.state_dim or post.input_dim != spec.model_input_dim:
+    if post.n_outputs != len(spec.model_outputs) or post.input_dim != spec.model_input_dim:
         raise ConfigError(
             f"dynamics model maps {post.input_dim} -> {post.n_outputs}, the spec needs "
-            f"{spec.model_input_dim} -> {spec.state_dim}"
+            f"{spec.model_input_dim} -> {len(spec.model_outputs)}"
         )
 
 
@@ -158,7 +200,7 @@ def screen_returns(policy: Policy, flats: np.ndarray, post: GPPosterior, spec: R
     """Expected returns (K,) of K flat parameter vectors (K, n_params) in one batched call; a
     non-finite return is reported as +inf (a candidate to skip, not an error)."""
     _check_model(post, spec)
-    values = np.asarray(_batch_return(jnp.asarray(flats), post, arr, policy=policy, spec=spec), dtype=np.float64)
+    values = np.asarray(_call(_batch_return, jnp.asarray(flats), post, arr, policy=policy, spec=spec), dtype=np.float64)
     return np.where(np.isfinite(values), values, np.inf)
 
 
@@ -172,7 +214,7 @@ def predict_trajectory(
         NonFiniteError: a predicted moment is NaN/inf.
     """
     _check_model(post, spec)
-    (_, out), _ = _value_and_grad(jnp.asarray(policy.flatten(params)), post, arr, policy=policy, spec=spec)
+    (_, out), _ = _call(_value_and_grad, jnp.asarray(policy.flatten(params)), post, arr, policy=policy, spec=spec)
     res = {k: np.asarray(v) for k, v in out.items()}
     for k, v in res.items():
         check_finite(v, what=f"predicted {k}")
@@ -193,14 +235,15 @@ def optimise_policy(
     """Minimise the expected return with L-BFGS-B from ``params``; the best point seen is returned.
 
     A trial point whose value or gradient is not finite is rejected (the line search backs off) and
-    counted in ``n_rejected``. ``time_budget`` (s) stops after the iteration that exceeds it.
+    counted in ``n_rejected``. ``time_budget`` (s) stops after the iteration that exceeds it; the
+    seconds spent compiling do not count (:class:`BudgetClock`).
     ``bounds``: flat (low, high) box on the parameters (the start is clipped into it).
 
     Raises:
         NonFiniteError: the starting point itself gives a non-finite return or gradient.
     """
     _check_model(post, spec)
-    t0 = time.perf_counter()
+    clock = BudgetClock()
     x0 = policy.flatten(params)
     if bounds is not None:
         x0 = np.clip(x0, *bounds)
@@ -224,7 +267,7 @@ def optimise_policy(
         return v, g
 
     def stop_on_budget(_: Any) -> None:
-        if time_budget is not None and time.perf_counter() - t0 > time_budget:
+        if time_budget is not None and clock.elapsed() > time_budget:
             raise StopIteration
 
     box = None if bounds is None else list(zip(*bounds))
@@ -240,6 +283,7 @@ def optimise_policy(
         v0,
         counts["evals"],
         counts["rejected"],
-        time.perf_counter() - t0,
+        clock.wall(),
         str(res.message),
+        compile_seconds=clock.compiling(),
     )

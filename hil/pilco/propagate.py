@@ -4,6 +4,8 @@ One step (PILCO's ``propagate``): the state x ~ N(m, S) is augmented to z = [x, 
 the policy sees z[policy_inputs] of a noisy measurement x + e, e ~ N(0, diag(obs_noise)) (MATLAB
 PILCO's "noisy state measurement"); the squashed action joins z; the GP sees
 [z[dynamics_inputs], u] and predicts the state difference; x' = x + delta with the cross-covariance.
+An integrator state (``RolloutSpec.integrators``) is not modelled: its step is exact and linear,
+x_j' = decay x_j + gain x_i, so its moments follow from the state's own.
 """
 
 from __future__ import annotations
@@ -29,8 +31,14 @@ class RolloutSpec:
         state_dim: D.  horizon: H steps.  action_dim: F.
         angle_indices: states also given to policy/model/cost as sin and cos.
         policy_inputs, dynamics_inputs: indices into z = [x, sin x_a, cos x_a] (D + 2k); default:
-            the non-angle states and all sin/cos (the raw angles are left out, as in MATLAB PILCO).
+            the non-angle states and all sin/cos (the raw angles are left out, as in MATLAB PILCO),
+            the dynamics without the integrators.
         discount: gamma of the summed expected cost.
+        integrators: (state j, source i, gain, decay) per integrator state: x_j' = decay x_j +
+            gain x_i (e.g. gain dt: the integral of a tracking error, for a policy's integral
+            action). Known, not learned: the dynamics model neither predicts it nor takes it as an
+            input, so the default ``dynamics_inputs`` leave it out and an explicit one may not
+            name it.
     """
 
     state_dim: int
@@ -40,21 +48,62 @@ class RolloutSpec:
     policy_inputs: tuple[int, ...] | None = None
     dynamics_inputs: tuple[int, ...] | None = None
     discount: float = 1.0
+    integrators: tuple[tuple[int, int, float, float], ...] = ()
 
     def __post_init__(self) -> None:
         d, k = self.state_dim, len(self.angle_indices)
         if any(not 0 <= a < d for a in self.angle_indices) or len(set(self.angle_indices)) != k:
             raise ConfigError(f"angle_indices {self.angle_indices} must be distinct states in [0, {d})")
+        self._check_integrators()
+        held = self.integrator_states
         default = tuple(i for i in range(d) if i not in self.angle_indices) + tuple(range(d, d + 2 * k))
         for name in ("policy_inputs", "dynamics_inputs"):
             idx = getattr(self, name)
-            idx = default if idx is None else tuple(int(i) for i in idx)
+            if idx is None:  # the policy acts on its integrators; the motion does not depend on them
+                idx = default if name == "policy_inputs" else tuple(i for i in default if i not in held)
+            idx = tuple(int(i) for i in idx)
             if not idx or any(not 0 <= i < d + 2 * k for i in idx):
                 raise ConfigError(f"{name} {idx} must index z of dimension {d + 2 * k}")
             object.__setattr__(self, name, idx)
+        if set(self.dynamics_index) & set(held):
+            raise ConfigError(f"dynamics_inputs {self.dynamics_index} name integrator states {held}: their step is known")
         object.__setattr__(self, "angle_indices", tuple(int(a) for a in self.angle_indices))
         if self.horizon < 1:
             raise ConfigError("horizon must be >= 1")
+
+    def _check_integrators(self) -> None:
+        d, out = self.state_dim, []
+        for entry in self.integrators:
+            if len(entry) != 4:
+                raise ConfigError(f"integrator {entry} must be (state, source, gain, decay)")
+            j, i, gain, decay = int(entry[0]), int(entry[1]), float(entry[2]), float(entry[3])
+            if not (0 <= j < d and 0 <= i < d) or i == j or j in self.angle_indices:
+                raise ConfigError(f"integrator {entry}: state and source must be distinct states in [0, {d}), "
+                                  "the state not an angle")
+            if not (np.isfinite(gain) and 0.0 < decay <= 1.0):
+                raise ConfigError(f"integrator {entry}: gain must be finite and decay in (0, 1]")
+            out.append((j, i, gain, decay))
+        if len({e[0] for e in out}) != len(out) or {e[1] for e in out} & {e[0] for e in out}:
+            raise ConfigError(f"integrators {self.integrators}: one per state, and none integrating another")
+        object.__setattr__(self, "integrators", tuple(out))
+
+    @property
+    def integrator_states(self) -> tuple[int, ...]:
+        """The states of ``integrators``, in their order."""
+        return tuple(e[0] for e in self.integrators)
+
+    @property
+    def model_outputs(self) -> tuple[int, ...]:
+        """The states the dynamics model predicts: all but the integrators."""
+        return tuple(i for i in range(self.state_dim) if i not in self.integrator_states)
+
+    def integrator_step(self) -> np.ndarray:
+        """(k, D) L with the integrators' step delta_J = L x (rows in ``integrators`` order)."""
+        out = np.zeros((len(self.integrators), self.state_dim))
+        for row, (j, i, gain, decay) in enumerate(self.integrators):
+            out[row, j] = decay - 1.0
+            out[row, i] += gain
+        return out
 
     @property
     def z_dim(self) -> int:
@@ -141,8 +190,22 @@ def step_moments(
     din = np.r_[np.asarray(spec.dynamics_inputs), spec.z_dim + np.arange(spec.action_dim)]
     md, sd, cd = gp_moments(post, my[din], sy[np.ix_(din, din)], weights=weights)
     cxd = sy[:d, din] @ cd
+    if spec.integrators:
+        md, sd, cxd = _with_integrators(spec, m, s, md, sd, cxd)
     s_next = s + sd + cxd + cxd.T
     return m + md, 0.5 * (s_next + s_next.T), mu, su
+
+
+def _with_integrators(spec: RolloutSpec, m: Any, s: Any, md: Any, sd: Any, cxd: Any) -> tuple[Any, Any, Any]:
+    """The model's moments of delta over ``model_outputs`` (E,), (E, E), cov(x, delta) (D, E) completed
+    to all D states with the integrators' exact step delta_J = L x."""
+    d, out, held = spec.state_dim, np.asarray(spec.model_outputs), np.asarray(spec.integrator_states)
+    step = jnp.asarray(spec.integrator_step())
+    mean = jnp.zeros(d, md.dtype).at[out].set(md).at[held].set(step @ m)
+    cross = jnp.zeros((d, d), md.dtype).at[:, out].set(cxd).at[:, held].set(s @ step.T)
+    held_rows = step @ cross  # cov(delta_J, delta): L cov(x, delta)
+    var = jnp.zeros((d, d), md.dtype).at[np.ix_(out, out)].set(sd).at[held, :].set(held_rows).at[:, held].set(held_rows.T)
+    return mean, var, cross
 
 
 def _scan(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, arr: LoopArrays) -> Any:

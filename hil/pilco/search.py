@@ -15,13 +15,18 @@ search stuck in their basin (a partial swing, for the cart-pole) ends there from
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from hil.pilco.errors import NonFiniteError
-from hil.pilco.optimise import PolicyOptResult, evaluate_policy, optimise_policy, screen_returns
+from hil.pilco.optimise import (
+    BudgetClock,
+    PolicyOptResult,
+    evaluate_policy,
+    optimise_policy,
+    screen_returns,
+)
 from hil.pilco.policy import Params, Policy
 from hil.pilco.posterior import GPPosterior
 from hil.pilco.propagate import LoopArrays, RolloutSpec, widened, with_cov_jitter
@@ -81,7 +86,7 @@ def search_policy(
     Raises:
         NonFiniteError: every candidate's return was non-finite at every jitter.
     """
-    t0 = time.perf_counter()
+    clock = BudgetClock()
     flats = np.stack([policy.flatten(p) for p in (start, *candidates)])
     if bounds is not None:
         flats = np.clip(flats, *bounds)
@@ -91,7 +96,7 @@ def search_policy(
     for rel in (j for j in RETRY_JITTERS if j >= jitter):
         arr_j = with_cov_jitter(arr, rel * scale) if rel > 0 else arr
         try:
-            res = _search(policy, flats, post, spec, arr_j, settings, bounds, t0, fresh)
+            res = _search(policy, flats, post, spec, arr_j, settings, bounds, clock, fresh)
         except NonFiniteError as exc:
             last, retries = exc, retries + 1
             continue
@@ -120,7 +125,7 @@ def _search(
     arr: LoopArrays,
     settings: SearchSettings,
     bounds: tuple[np.ndarray, np.ndarray] | None,
-    t0: float,
+    clock: BudgetClock,
     fresh: tuple[int, ...] = (),
 ) -> PolicyOptResult:
     values = _returns(policy, flats, post, spec, arr)
@@ -130,7 +135,7 @@ def _search(
     pick = int(np.argmin(np.where(finite, values, np.inf)))
     plateau = on_plateau(float(values[pick]), spec, settings.plateau_cost) and bool(settings.plateau_widths)
     share = 0.5 if plateau else 1.0
-    res = _stage(policy, flats[pick], post, spec, arr, settings, bounds, t0, settings.maxiter, share=share)
+    res = _stage(policy, flats[pick], post, spec, arr, settings, bounds, clock, settings.maxiter, share=share)
     evals, rejected, stages, start = res.n_evals, res.n_rejected, (1.0,), pick
     if plateau and on_plateau(res.value, spec, settings.plateau_cost):
         # The true cost found no way off the plateau: a search through the wider costs, the true
@@ -148,7 +153,7 @@ def _search(
         begins = [order[0], *[i for i in order[1:] if i in fresh_rows][:1]]
         wide_stages = (*settings.plateau_widths, 1.0)
         for n, begin in enumerate(begins):
-            wide = _widened_search(policy, flats[begin], post, spec, arr, settings, bounds, t0, wide_stages,
+            wide = _widened_search(policy, flats[begin], post, spec, arr, settings, bounds, clock, wide_stages,
                                    portion=1.0 / (len(begins) - n))
             evals, rejected = evals + wide.n_evals, rejected + wide.n_rejected
             if wide.value < res.value:
@@ -156,12 +161,12 @@ def _search(
             if not on_plateau(wide.value, spec, settings.plateau_cost):
                 break
     initial = float(values[0]) if np.isfinite(values[0]) else float(values[pick])
-    return PolicyOptResult(res.params, res.value, initial, evals, rejected, time.perf_counter() - t0, res.message,
-                           restart=start, stages=stages)
+    return PolicyOptResult(res.params, res.value, initial, evals, rejected, clock.wall(), res.message,
+                           restart=start, stages=stages, compile_seconds=clock.compiling())
 
 
 def _widened_search(policy: Policy, x: np.ndarray, post: GPPosterior, spec: RolloutSpec, arr: LoopArrays,
-                    settings: SearchSettings, bounds: tuple[np.ndarray, np.ndarray] | None, t0: float,
+                    settings: SearchSettings, bounds: tuple[np.ndarray, np.ndarray] | None, clock: BudgetClock,
                     widths: tuple[float, ...], *, portion: float) -> PolicyOptResult:
     """L-BFGS-B from ``x`` through the costs widened by each of ``widths`` in turn (1.0: the true
     cost), the stages sharing ``settings.maxiter`` and ``portion`` of what is left of the time
@@ -169,7 +174,7 @@ def _widened_search(policy: Policy, x: np.ndarray, post: GPPosterior, spec: Roll
     res, evals, rejected = None, 0, 0
     for k, width in enumerate(widths):
         stage_arr = arr if width == 1.0 else widened(arr, width)
-        res = _stage(policy, x, post, spec, stage_arr, settings, bounds, t0, max(settings.maxiter // len(widths), 1),
+        res = _stage(policy, x, post, spec, stage_arr, settings, bounds, clock, max(settings.maxiter // len(widths), 1),
                      share=portion / (len(widths) - k))
         x = policy.flatten(res.params)
         evals, rejected = evals + res.n_evals, rejected + res.n_rejected
@@ -179,12 +184,12 @@ def _widened_search(policy: Policy, x: np.ndarray, post: GPPosterior, spec: Roll
 
 
 def _stage(policy: Policy, x: np.ndarray, post: GPPosterior, spec: RolloutSpec, arr: LoopArrays,
-           settings: SearchSettings, bounds: tuple[np.ndarray, np.ndarray] | None, t0: float, maxiter: int,
+           settings: SearchSettings, bounds: tuple[np.ndarray, np.ndarray] | None, clock: BudgetClock, maxiter: int,
            *, share: float) -> PolicyOptResult:
     """One L-BFGS-B run from ``x``, with ``share`` of what is left of the time budget."""
     budget = None
     if settings.time_budget is not None:
-        left = settings.time_budget - (time.perf_counter() - t0)
+        left = settings.time_budget - clock.elapsed()
         budget = max(left * share, 0.25 * settings.time_budget * share)
     return optimise_policy(policy, policy.unflatten(x), post, spec, arr, maxiter=maxiter, time_budget=budget,
                            bounds=bounds)

@@ -199,7 +199,8 @@ def _read_controller(sec: Section, kind: str, required_loops: tuple[str, ...]) -
 
 
 EXTRA_STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
-"""Navigation-state fields a [policy] extra_state may name (besides ``prev.<action>`` and ``lag.<action>``)."""
+"""Navigation-state fields a [policy] extra_state may name (besides ``prev.<action>``, ``lag.<action>``
+and ``int.<state>``, the integral of a policy-state error)."""
 
 
 def _read_bias_limit(sec: Section, n_actions: int) -> tuple[tuple[float, float], ...]:
@@ -251,7 +252,7 @@ def _read_channels(sec: Section, actions: tuple[str, ...], allowed: tuple[str, .
 def _read_policy(sec: Section, guidance_states: tuple[str, ...]) -> PolicySpec:
     state = sec.names("state", guidance_states)
     actions = sec.names("actions", ACTION_NAMES)
-    memory = tuple(f"{memory}.{a}" for memory in ("prev", "lag") for a in actions)
+    memory = tuple(f"{memory}.{a}" for memory in ("prev", "lag") for a in actions) + tuple(f"int.{n}" for n in state)
     spec = PolicySpec(
         state_names=state, actions=actions,
         action_min=sec.vector("action_min", len(actions)), action_max=sec.vector("action_max", len(actions)),
@@ -266,7 +267,7 @@ def _read_policy(sec: Section, guidance_states: tuple[str, ...]) -> PolicySpec:
         bias_limit_rad=_read_bias_limit(sec, len(actions)) if sec.has("bias_limit_deg") else None,
         policy_squash=sec.text("policy_squash", "sin", choices=("sin", "sat", "sin_clip")),
         channels=_read_channels(sec, actions, state + EXTRA_STATE_NAMES + memory) if sec.has("channels") else None,
-        cost_widths=sec.vector("cost_widths", default=[1.0]),
+        cost_widths=_read_cost_widths(sec, len(state)),
     )  # fmt: skip
     sec.close()
     fin_max = math.degrees(MAX_FIN_ANGLE_RAD)
@@ -281,9 +282,24 @@ def _read_policy(sec: Section, guidance_states: tuple[str, ...]) -> PolicySpec:
         raise sec.fail("channels", "channels restrict a linear policy's gains: they need policy_kind = \"linear\"")
     if any(w < 0.0 for w in spec.cost_weights):
         raise sec.fail("cost_weights", "weights must be >= 0")
-    if not spec.cost_widths or not all(w > 0.0 for w in spec.cost_widths):
-        raise sec.fail("cost_widths", "need one or more widths, each > 0")
     return spec
+
+
+def _read_cost_widths(sec: Section, n_state: int) -> tuple[float | tuple[float, ...], ...]:
+    """``cost_widths``: the cost's scale mixture, each width a number or one number per state."""
+    value = sec.raw("cost_widths", [1.0])
+    entries = value if isinstance(value, list) else [value]
+    out: list[float | tuple[float, ...]] = []
+    for k, w in enumerate(entries):
+        if isinstance(w, list):
+            if len(w) != n_state:
+                raise sec.fail("cost_widths", f"width {k}: expected {n_state} numbers (one per state), got {len(w)}")
+            out.append(tuple(sec._as_float(f"cost_widths[{k}][{i}]", v) for i, v in enumerate(w)))
+        else:
+            out.append(sec._as_float(f"cost_widths[{k}]", w))
+    if not out or not all(min(w if isinstance(w, tuple) else (w,)) > 0.0 for w in out):
+        raise sec.fail("cost_widths", "need one or more widths, each > 0 (a number or one per state)")
+    return tuple(out)
 
 
 def _read_envelope(sec: Section) -> EnvelopeSpec:

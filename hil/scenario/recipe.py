@@ -55,8 +55,9 @@ class Recipe:
         "on noisy inputs cost what they cost in flight.")
     policy_iterations: int = knob(40, "L-BFGS-B iterations per policy optimisation.", lo=1)
     policy_seconds: float | None = knob(
-        None, "Wall-clock cap on each training's policy optimisation, s; 0: iterations only, so that a SIL "
-        "campaign repeats exactly from its seed (default: 0 on sil:, 40 on a vehicle link).", lo=0.0,
+        None, "Wall-clock cap on each training's policy optimisation, s, the one-off compile of a process's "
+        "first training not counted; 0: iterations only, so that a SIL campaign repeats exactly from its "
+        "seed (default: 0 on sil:, 40 on a vehicle link).", lo=0.0,
         optional=True)
 
     def with_overrides(self, **values: Any) -> "Recipe":

@@ -94,7 +94,8 @@ class PolicySpec:
     pi/2: full action, 0: none; None: pi/2 for all; see :meth:`hil.pilco.policy.LinearPolicy.param_bounds`), the squash of the policy's
     output (``hil.pilco.policy.SQUASH_MOMENTS``), the linear policy's channels: per action, the
     inputs it may use (None: all; an action not named uses all), and the widths of the cost's scale
-    mixture (``hil.pilco.cost``; each divides the weights by its square, the costs averaged)."""
+    mixture (``hil.pilco.cost``; each a number or one per state, dividing the weights by its square,
+    the costs averaged)."""
 
     state_names: tuple[str, ...]
     actions: tuple[str, ...]
@@ -112,7 +113,7 @@ class PolicySpec:
     bias_limit_rad: tuple[tuple[float, float], ...] | None = None  # (low, high) per action
     policy_squash: str = "sin"
     channels: tuple[tuple[str, tuple[str, ...]], ...] | None = None
-    cost_widths: tuple[float, ...] = (1.0,)
+    cost_widths: tuple[float | tuple[float, ...], ...] = (1.0,)
 
 
 @dataclass(frozen=True)

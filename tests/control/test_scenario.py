@@ -124,6 +124,8 @@ BROKEN = [
     ("waypoint", "policy.cost_weights", [1.0, -1.0, 1.0], r"weights must be >= 0"),
     ("path", "policy.cost_widths", [1.0, 0.0], r"cost_widths: need one or more widths, each > 0"),
     ("path", "policy.cost_widths", [], r"cost_widths: need one or more widths"),
+    ("path", "policy.cost_widths", [1.0, [1.0, 0.1]], r"cost_widths: width 1: expected 3 numbers \(one per state\), got 2"),
+    ("path", "policy.cost_widths", [1.0, [1.0, 0.0, 1.0]], r"cost_widths: need one or more widths, each > 0"),
     ("waypoint", "policy.action_min", [0.0, 0.5, -0.3], r"elevator_rad: need action_min < action_max"),
     ("waypoint", "policy.action_max", [3500.0, 0.3, 0.3], r"propeller_rpm limits"),
     ("waypoint", "policy.actions", ["propeller_rpm", "rudder_rad", "rudder_rad"], r"names repeat"),

@@ -115,3 +115,28 @@ def test_a_scale_mixture_of_costs_matches_monte_carlo_and_one_width_is_the_plain
     assert both > 10.0 * wide, "near the target the narrow width gives the slope"
     with pytest.raises(ConfigError, match="widths"):
         SaturatingCost(target, w, (1.0, 0.0))
+
+
+def test_a_width_per_dimension_narrows_only_the_errors_it_names() -> None:
+    """A width of one factor per dimension divides W_ij by w_i w_j: its term is the plain cost of
+    the rescaled weights, against samples too; equal factors are the scalar width."""
+    rng = np.random.default_rng(10)
+    target, w = np.zeros(3), np.array([[1.0, 0.3, 0.0], [0.3, 2.0, 0.0], [0.0, 0.0, 0.5]])
+    per_dim = SaturatingCost(target, w, (1.0, (1.0, 1.0, 0.1)))
+    scale = np.array([1.0, 1.0, 0.1])
+    np.testing.assert_allclose(per_dim.weight_stack[1], w / np.outer(scale, scale), rtol=1e-15)
+    np.testing.assert_array_equal(SaturatingCost(target, w, ((0.1, 0.1, 0.1),)).weight_stack,
+                                  SaturatingCost(target, w, (0.1,)).weight_stack)
+    z = np.array([[0.1, -0.1, 0.2]])
+    assert per_dim(z)[0] > SaturatingCost(target, w)(z)[0], "the narrow dimension's error costs more"
+    assert per_dim(np.array([[0.1, -0.1, 0.0]]))[0] == pytest.approx(SaturatingCost(target, w)(np.array([[0.1, -0.1, 0.0]]))[0]), \
+        "an error only in the other dimensions costs as in the plain cost"
+    m, s = np.array([0.05, -0.02, 0.1]), random_spd(rng, 3, 0.03)
+    mean, var = (float(v) for v in jax.jit(saturating_cost_moments)(
+        jnp.asarray(m), jnp.asarray(s), jnp.asarray(target), jnp.asarray(per_dim.weight_stack)))
+    c = per_dim(rng.multivariate_normal(m, s, size=N_MC))
+    mc_close(c, np.array(mean), "per-dimension mixture mean")
+    mc_close((c - mean) ** 2, np.array(var), "per-dimension mixture variance")
+    for bad in ((1.0, (1.0, 0.1)), ((1.0, 1.0, -0.1),)):
+        with pytest.raises(ConfigError, match="widths"):
+            SaturatingCost(target, w, bad)

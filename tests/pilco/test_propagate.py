@@ -118,6 +118,19 @@ def test_optimiser_reduces_the_expected_return() -> None:
     assert quick.n_evals < res.n_evals  # stopped after the first iteration
 
 
+def test_a_time_budget_bounds_the_search_not_the_compile() -> None:
+    """The first optimisation of a new shape compiles for longer than its budget, then still runs the
+    iterations the budget buys: the compile is the process's one-off, reported apart."""
+    spec = RolloutSpec(state_dim=2, action_dim=1, horizon=13, angle_indices=(1,))  # a shape no other test compiles
+    post, arr = _model(), _arrays(np.diag([0.05, 0.1]), spec)
+    budget = 0.3
+    res = optimise_policy(POLICY, _params(34), post, spec, arr, maxiter=12, time_budget=budget)
+    assert res.compile_seconds > budget, "a fresh program takes longer to compile than this budget"
+    assert res.n_evals >= 12 and res.seconds > res.compile_seconds
+    again = optimise_policy(POLICY, _params(34), post, spec, arr, maxiter=12, time_budget=budget)
+    assert again.compile_seconds == 0.0 and again.n_evals == res.n_evals, "the same search, nothing compiled"
+
+
 def test_bad_matrices_raise_specific_errors() -> None:
     post, params = _model(), _params()
     with pytest.raises(NotPositiveDefiniteError, match="initial state covariance"):
