@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import platform
 import time
 from dataclasses import dataclass, field
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +18,6 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from hil.learning.spec import BreachLimit, LearningSpec, training_cost
-from hil.scenario.recipe import Recipe
 from hil.pilco.calibration import predict_held_out
 from hil.pilco.config import PilcoConfig
 from hil.pilco.dataset import Dataset
@@ -25,6 +26,7 @@ from hil.pilco.gp import GPFitConfig, GPHyperparameters, full_posterior
 from hil.pilco.learner import PilcoLearner
 from hil.pilco.optimise import compile_seconds
 from hil.pilco.posterior import predict_np
+from hil.scenario.recipe import Recipe
 
 HELD_OUT_FRACTION = 0.1
 HELD_OUT_MAX_SUPPORT = 800
@@ -65,6 +67,9 @@ class TrainReport:
     compile_seconds: float = 0.0
     """The part of ``optimise_seconds`` spent compiling rollout programs (a process's first training
     of each shape); the time cap does not count it."""
+    environment: dict[str, str] = field(default_factory=lambda: numeric_environment())
+    """Versions of what the numbers depend on (Python, numpy, scipy, jax, jaxlib): a seeded SIL
+    campaign repeats exactly only in the same environment."""
     numerics: dict[str, int] = field(default_factory=dict)
     """Numerical trouble the training absorbed, as counts (``PilcoLearner.numerics``, over the first
     and the penalised optimisation): GP fits retried, non-finite evidence and policy trial points
@@ -73,6 +78,17 @@ class TrainReport:
     def as_dict(self) -> dict[str, Any]:
         """For the report file and the campaign table."""
         return dict(self.__dict__)
+
+
+def numeric_environment() -> dict[str, str]:
+    """The versions a training's numbers depend on, by package."""
+    out = {"python": platform.python_version()}
+    for name in ("numpy", "scipy", "jax", "jaxlib"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "absent"
+    return out
 
 
 MIN_PENALISED_BUDGET_S = 15.0

@@ -404,6 +404,10 @@ def test_a_training_without_a_wall_clock_cap_repeats_exactly(explore_log: Path, 
         np.testing.assert_array_equal(np.asarray(a.params[key]), np.asarray(b.params[key]))
     assert ra.predicted_cost == rb.predicted_cost and ra.optimiser_message == rb.optimiser_message
     assert "StopIteration" not in ra.optimiser_message, "no wall-clock stop (the budget stops by StopIteration)"
+    # the record says what the numbers were computed with: a seeded campaign repeats only there
+    import scipy
+    assert ra.environment["numpy"] == np.__version__ and ra.environment["scipy"] == scipy.__version__
+    assert {"python", "jax", "jaxlib"} <= set(ra.as_dict()["environment"])
 
 
 def test_a_predicted_breach_re_optimises_with_a_heavier_penalty_then_refuses(explore_log: Path, spec) -> None:  # type: ignore[no-untyped-def]
