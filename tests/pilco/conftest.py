@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hil.pilco.gp import GPHyperparameters, full_posterior
+from hil.pilco.policy_file import augment
 from hil.pilco.posterior import GPPosterior
 
 #: Allowed deviation in Monte Carlo standard errors. With fixed seeds the tests are deterministic;
@@ -71,3 +72,15 @@ def toy_posterior() -> GPPosterior:
     x, y = toy_data(rng, 30, 3, 2)
     hyp = GPHyperparameters(np.array([[1.0, 1.5, 0.8], [0.7, 2.0, 1.2]]), np.array([0.8, 1.3]), np.array([1e-3, 2e-3]))
     return full_posterior(hyp, x, y)
+
+
+def angle_loop_model() -> GPPosterior:
+    """A GP of a 2-state system whose second state is an angle, one action: inputs [x0, sin x1,
+    cos x1, u], outputs the change of both states (the closed-loop tests' model)."""
+    rng = np.random.default_rng(30)
+    x = rng.standard_normal((25, 2))
+    u = rng.uniform(-1.5, 1.5, (25, 1))
+    inputs = np.hstack([augment(x, (1,))[:, [0, 2, 3]], u])
+    dx = np.c_[0.1 * x[:, 0] + 0.2 * u[:, 0], 0.3 * np.sin(x[:, 1]) - 0.1 * u[:, 0]]
+    hyp = GPHyperparameters(np.full((2, 4), 1.5), np.array([0.1, 0.1]), np.array([1e-4, 1e-4]))
+    return full_posterior(hyp, inputs, dx)

@@ -7,12 +7,13 @@ import pytest
 
 from hil.pilco.dataset import Dataset
 from hil.pilco.errors import ConfigError
-from hil.pilco.gp import GPHyperparameters, full_posterior
 from hil.pilco.optimise import evaluate_policy, loop_arrays, predict_trajectory
 from hil.pilco.policy import RBFPolicy
 from hil.pilco.policy_file import NumpyPolicy, augment
-from hil.pilco.posterior import GPPosterior, predict_np
+from hil.pilco.posterior import predict_np
 from hil.pilco.propagate import RolloutSpec
+
+from .conftest import angle_loop_model
 
 U_MAX = np.array([1.5])
 DT, DECAY = 0.2, 0.9
@@ -23,14 +24,6 @@ INTEGRATED = RolloutSpec(state_dim=3, action_dim=1, horizon=6, angle_indices=(1,
 PLAIN = RolloutSpec(state_dim=2, action_dim=1, horizon=6, angle_indices=(1,))
 
 
-def _model() -> GPPosterior:
-    rng = np.random.default_rng(30)
-    x = rng.standard_normal((25, 2))
-    u = rng.uniform(-1.5, 1.5, (25, 1))
-    inputs = np.hstack([augment(x, (1,))[:, [0, 2, 3]], u])
-    dx = np.c_[0.1 * x[:, 0] + 0.2 * u[:, 0], 0.3 * np.sin(x[:, 1]) - 0.1 * u[:, 0]]
-    hyp = GPHyperparameters(np.full((2, 4), 1.5), np.array([0.1, 0.1]), np.array([1e-4, 1e-4]))
-    return full_posterior(hyp, inputs, dx)
 
 
 def _policy(input_dim: int, seed: int = 31) -> tuple[RBFPolicy, dict]:
@@ -49,7 +42,7 @@ def _arrays(spec: RolloutSpec, m0: np.ndarray, s0: np.ndarray):
 
 
 def test_the_integrator_step_matches_monte_carlo_when_the_policy_acts_on_it() -> None:
-    post = _model()
+    post = angle_loop_model()
     policy, params = _policy(4)
     m0, s0 = np.array([0.2, 0.5, 0.3]), np.diag([0.05, 0.02, 0.02])
     traj = predict_trajectory(policy, params, post, INTEGRATED, _arrays(INTEGRATED, m0, s0))
@@ -77,7 +70,7 @@ def test_the_integrator_step_matches_monte_carlo_when_the_policy_acts_on_it() ->
 
 def test_an_integrator_the_policy_ignores_leaves_the_modelled_states_as_they_were() -> None:
     """The model does not see the integrator: without integral action the loop is the plain one."""
-    post = _model()
+    post = angle_loop_model()
     policy, params = _policy(3)
     spec = RolloutSpec(state_dim=3, action_dim=1, horizon=6, angle_indices=(1,), policy_inputs=(0, 3, 4),
                        integrators=((2, 0, DT, 1.0),))
@@ -92,7 +85,7 @@ def test_an_integrator_the_policy_ignores_leaves_the_modelled_states_as_they_wer
 
 
 def test_the_return_has_a_finite_gradient_through_the_integrator() -> None:
-    post = _model()
+    post = angle_loop_model()
     policy, params = _policy(4)
     arr = _arrays(INTEGRATED, np.array([0.4, 0.5, 0.3]), np.diag([0.05, 0.1, 0.02]))
     v, g = evaluate_policy(policy, params, post, INTEGRATED, arr, with_grad=True)

@@ -17,8 +17,10 @@ from hil.pilco.optimise import (
 )
 from hil.pilco.policy import RBFPolicy
 from hil.pilco.policy_file import NumpyPolicy, augment
-from hil.pilco.posterior import GPPosterior, pad_posterior, predict_np
+from hil.pilco.posterior import pad_posterior, predict_np
 from hil.pilco.propagate import RolloutSpec
+
+from .conftest import angle_loop_model
 
 # a 2-state system whose second state is an angle: z = [x0, x1, sin x1, cos x1], policy and model
 # see [x0, sin x1, cos x1]; one action
@@ -27,14 +29,6 @@ U_MAX = np.array([1.5])
 POLICY = RBFPolicy(input_dim=3, action_dim=1, n_centres=4)
 
 
-def _model() -> GPPosterior:
-    rng = np.random.default_rng(30)
-    x = rng.standard_normal((25, 2))
-    u = rng.uniform(-1.5, 1.5, (25, 1))
-    inputs = np.hstack([augment(x, (1,))[:, [0, 2, 3]], u])
-    dx = np.c_[0.1 * x[:, 0] + 0.2 * u[:, 0], 0.3 * np.sin(x[:, 1]) - 0.1 * u[:, 0]]
-    hyp = GPHyperparameters(np.full((2, 4), 1.5), np.array([0.1, 0.1]), np.array([1e-4, 1e-4]))
-    return full_posterior(hyp, inputs, dx)
 
 
 def _params(seed: int = 31) -> dict:
@@ -55,7 +49,7 @@ def _numpy_policy(params: dict) -> NumpyPolicy:
 
 def test_small_variance_equals_deterministic_step() -> None:
     """From an (almost) known state the first step is exact: action, mean and the GP variance."""
-    post, params = _model(), _params()
+    post, params = angle_loop_model(), _params()
     traj = predict_trajectory(POLICY, params, post, SPEC, _arrays(1e-12 * np.eye(2)))
     x = np.array([0.2, 0.5])
     u = _numpy_policy(params)(x)
@@ -66,7 +60,7 @@ def test_small_variance_equals_deterministic_step() -> None:
 
 
 def test_propagation_close_to_monte_carlo() -> None:
-    post, params = _model(), _params()
+    post, params = angle_loop_model(), _params()
     s0 = np.diag([0.05, 0.1])
     traj = predict_trajectory(POLICY, params, post, SPEC, _arrays(s0))
     rng = np.random.default_rng(32)
@@ -85,7 +79,7 @@ def test_propagation_close_to_monte_carlo() -> None:
 
 
 def test_return_gradient_matches_finite_differences() -> None:
-    post, params = _model(), _params()
+    post, params = angle_loop_model(), _params()
     arr = _arrays(np.diag([0.05, 0.1]))
     v, g = evaluate_policy(POLICY, params, post, SPEC, arr, with_grad=True)
     flat = POLICY.flatten(params)
@@ -99,7 +93,7 @@ def test_return_gradient_matches_finite_differences() -> None:
 
 
 def test_padding_does_not_change_the_moments() -> None:
-    post = _model()
+    post = angle_loop_model()
     m, s = jnp.asarray([0.1, 0.9, 0.4, 0.3]), jnp.asarray(np.diag([0.05, 0.02, 0.02, 0.1]))
     plain = gp_moments_jit(post, m, s)
     padded = gp_moments_jit(pad_posterior(post, 32), m, s)
@@ -108,7 +102,7 @@ def test_padding_does_not_change_the_moments() -> None:
 
 
 def test_optimiser_reduces_the_expected_return() -> None:
-    post = _model()
+    post = angle_loop_model()
     arr = _arrays(np.diag([0.05, 0.1]))
     res = optimise_policy(POLICY, _params(34), post, SPEC, arr, maxiter=8)
     assert res.value < res.initial_value and res.n_rejected == 0 and res.n_evals >= 8
@@ -122,7 +116,7 @@ def test_a_time_budget_bounds_the_search_not_the_compile() -> None:
     """The first optimisation of a new shape compiles for longer than its budget, then still runs the
     iterations the budget buys: the compile is the process's one-off, reported apart."""
     spec = RolloutSpec(state_dim=2, action_dim=1, horizon=13, angle_indices=(1,))  # a shape no other test compiles
-    post, arr = _model(), _arrays(np.diag([0.05, 0.1]), spec)
+    post, arr = angle_loop_model(), _arrays(np.diag([0.05, 0.1]), spec)
     budget = 0.3
     res = optimise_policy(POLICY, _params(34), post, spec, arr, maxiter=12, time_budget=budget)
     assert res.compile_seconds > budget, "a fresh program takes longer to compile than this budget"
@@ -132,7 +126,7 @@ def test_a_time_budget_bounds_the_search_not_the_compile() -> None:
 
 
 def test_bad_matrices_raise_specific_errors() -> None:
-    post, params = _model(), _params()
+    post, params = angle_loop_model(), _params()
     with pytest.raises(NotPositiveDefiniteError, match="initial state covariance"):
         _arrays(np.array([[1.0, 2.0], [2.0, 1.0]]))
     broken = post._replace(inv_k=np.asarray(post.inv_k).copy())
@@ -154,7 +148,7 @@ def test_state_limit_penalty_is_the_tail_mass_and_steers_the_optimiser() -> None
     gradient against finite differences, and optimising with it lowers the predicted tail mass."""
     from scipy.stats import norm
 
-    post, params = _model(), _params()
+    post, params = angle_loop_model(), _params()
     s0 = np.diag([0.05, 0.1])
     w = np.diag([1.0, 0.0, 0.5, 0.5])
     args = (SPEC, U_MAX, np.array([0.2, 0.5]), s0, augment(np.array([0.0, np.pi]), (1,)), w)
@@ -218,7 +212,7 @@ def test_the_prediction_is_the_optimisers_own_rollout() -> None:
     """The predicted trajectory comes from the program the optimiser evaluates: its summed cost is
     the expected return to the last bit, for a policy the optimiser moved as well as a drawn one
     (two programs round differently, and near an indefinite covariance one turns NaN)."""
-    post = _model()
+    post = angle_loop_model()
     arr = _arrays(0.05 * np.eye(2))
     moved = optimise_policy(POLICY, _params(), post, SPEC, arr, maxiter=5).params
     for params in (_params(), _params(7), moved):
