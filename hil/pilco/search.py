@@ -4,7 +4,8 @@ off the saturating cost's plateau, L-BFGS-B per stage, and retries after a non-f
 The saturating cost is flat far from its target: a policy whose predicted states all stay far
 away has an expected return at the cost's ceiling and a gradient of about zero, so L-BFGS-B stops
 after a few evaluations wherever it starts. A wider cost (weights / w^2) still has a slope there.
-On such a plateau the search under the true cost runs first, from the candidate it ranks first;
+On such a plateau (the expected cost's: a limit penalty is left out, since widening the cost
+cannot lower it) the search under the true cost runs first, from the candidate it ranks first;
 if it ends on the plateau too, a second search runs through the widened costs (the true cost last)
 from the candidate the widest cost ranks first, and if that ends there as well, a third from the
 best fresh draw; the best under the true cost is kept. The widened cost leads off a flat start,
@@ -57,6 +58,18 @@ def on_plateau(value: float, spec: RolloutSpec, level: float | None) -> bool:
         return False
     steps = float(np.sum(spec.discount ** np.arange(spec.horizon)))
     return value >= level * steps
+
+
+def _cost_part(policy: Policy, flat: np.ndarray, value: float, post: GPPosterior, spec: RolloutSpec,
+               arr: LoopArrays) -> float:
+    """The expected cost in a return, the limit penalty left out: the plateau is the saturating
+    cost's, and widening that cost cannot lower a penalty (one more evaluation when one is set)."""
+    if float(arr.limit_weight) == 0.0 or not np.isfinite(value):
+        return value
+    try:
+        return evaluate_policy(policy, policy.unflatten(flat), post, spec, arr._replace(limit_weight=arr.limit_weight * 0.0))[0]
+    except NonFiniteError:
+        return value
 
 
 def search_policy(
@@ -133,11 +146,15 @@ def _search(
     if not finite.any():
         raise NonFiniteError("the expected return of every candidate is not finite")
     pick = int(np.argmin(np.where(finite, values, np.inf)))
-    plateau = on_plateau(float(values[pick]), spec, settings.plateau_cost) and bool(settings.plateau_widths)
+
+    def stuck(value: float, flat: np.ndarray) -> bool:
+        return on_plateau(_cost_part(policy, flat, value, post, spec, arr), spec, settings.plateau_cost)
+
+    plateau = bool(settings.plateau_widths) and settings.plateau_cost is not None and stuck(float(values[pick]), flats[pick])
     share = 0.5 if plateau else 1.0
     res = _stage(policy, flats[pick], post, spec, arr, settings, bounds, clock, settings.maxiter, share=share)
     evals, rejected, stages, start = res.n_evals, res.n_rejected, (1.0,), pick
-    if plateau and on_plateau(res.value, spec, settings.plateau_cost):
+    if plateau and stuck(res.value, policy.flatten(res.params)):
         # The true cost found no way off the plateau: a search through the wider costs, the true
         # cost last, from the candidate the widest cost ranks first; if that too ends on the
         # plateau, one more from the best fresh draw. The best end under the true cost is kept.
@@ -158,7 +175,7 @@ def _search(
             evals, rejected = evals + wide.n_evals, rejected + wide.n_rejected
             if wide.value < res.value:
                 res, stages, start = wide, wide_stages, begin
-            if not on_plateau(wide.value, spec, settings.plateau_cost):
+            if not stuck(wide.value, policy.flatten(wide.params)):
                 break
     initial = float(values[0]) if np.isfinite(values[0]) else float(values[pick])
     return PolicyOptResult(res.params, res.value, initial, evals, rejected, clock.wall(), res.message,

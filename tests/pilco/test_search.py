@@ -74,6 +74,29 @@ def test_a_true_cost_search_that_leaves_the_plateau_runs_alone() -> None:
     assert res.value == pytest.approx(alone.value)
 
 
+def test_a_limit_penalty_is_not_the_plateau() -> None:
+    """A return made high by a limit penalty (a limit every state breaks, weighted 5 per step) over
+    a cost with a slope: the search is the one without a plateau rule, since widening the cost
+    cannot lower the penalty; a level the cost itself reaches does add the widened searches."""
+    def learner(**kw):  # noqa: ANN003, ANN202
+        out = PilcoLearner(_config(policy_restarts=0, plateau_widths=(20.0,), **kw),
+                           dataset=_random_dataset(PointMass(2), 3, 40))
+        out.fit_model()
+        return out
+
+    breach = {"state_limits": ((0, 50.0, 60.0),), "limit_weight": 5.0}
+    plain = learner(plateau_cost=None, **breach)
+    steps = float(np.sum(plain.spec.discount ** np.arange(plain.spec.horizon)))
+    start, _ = plain.expected_return()
+    alone = plain.improve_policy()
+    level = 0.9
+    assert start > 5.0 * steps > level * steps, "the penalty alone puts the return above the level"
+    res = learner(plateau_cost=level, **breach).improve_policy()
+    assert res.stages == (1.0,) and res.n_evals == alone.n_evals and res.value == alone.value
+    low = learner(plateau_cost=0.01, **breach).improve_policy()
+    assert low.n_evals > alone.n_evals, "a level under the cost itself: the widened searches ran"
+
+
 @pytest.mark.parametrize("wide_ends_on_plateau", [True, False])
 def test_a_widened_search_stuck_on_the_plateau_is_followed_by_one_from_a_fresh_draw(
         monkeypatch: pytest.MonkeyPatch, wide_ends_on_plateau: bool) -> None:
