@@ -151,8 +151,10 @@ def _search(
         return on_plateau(_cost_part(policy, flat, value, post, spec, arr), spec, settings.plateau_cost)
 
     plateau = bool(settings.plateau_widths) and settings.plateau_cost is not None and stuck(float(values[pick]), flats[pick])
-    share = 0.5 if plateau else 1.0
-    res = _stage(policy, flats[pick], post, spec, arr, settings, bounds, clock, settings.maxiter, share=share)
+    # The first search may use all of a time budget: one the plateau holds stops early by itself
+    # (no gradient), one that moves leaves the plateau, and the widened searches, which run only
+    # after the first, get what is left (at least a quarter each, ``_stage``).
+    res = _stage(policy, flats[pick], post, spec, arr, settings, bounds, clock, settings.maxiter, share=1.0)
     evals, rejected, stages, start = res.n_evals, res.n_rejected, (1.0,), pick
     if plateau and stuck(res.value, policy.flatten(res.params)):
         # The true cost found no way off the plateau: a search through the wider costs, the true

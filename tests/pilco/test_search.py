@@ -97,6 +97,23 @@ def test_a_limit_penalty_is_not_the_plateau() -> None:
     assert low.n_evals > alone.n_evals, "a level under the cost itself: the widened searches ran"
 
 
+def test_the_first_search_on_the_plateau_may_use_the_whole_time_budget(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Under a time budget a start on the plateau still gives the true-cost search all of it (one
+    the plateau holds stops early by itself); the widened search gets what is left."""
+    learner = _far_target(plateau_cost=0.9, plateau_widths=(20.0,), policy_time_budget=30.0)
+    shares: list[float] = []
+    real_stage = search_mod._stage
+
+    def recording(*a, share, **kw):  # noqa: ANN002, ANN003, ANN202
+        shares.append(share)
+        return real_stage(*a, share=share, **kw)
+
+    monkeypatch.setattr(search_mod, "_stage", recording)
+    res = learner.improve_policy()
+    assert res.stages == (20.0, 1.0), "on the plateau: the widened search ran after the first"
+    assert shares[0] == 1.0 and len(shares) == 3
+
+
 @pytest.mark.parametrize("wide_ends_on_plateau", [True, False])
 def test_a_widened_search_stuck_on_the_plateau_is_followed_by_one_from_a_fresh_draw(
         monkeypatch: pytest.MonkeyPatch, wide_ends_on_plateau: bool) -> None:
