@@ -14,7 +14,7 @@ import numpy as np
 
 from firmware_iface.messages import ActuatorCommand
 from hil.control.base import Controller
-from hil.learning.spec import LearningSpec, LearningSpecError, lag_gain
+from hil.learning.spec import LearningSpec, LearningSpecError, integral_step, lag_gain
 from hil.navstate import NavState
 from hil.pilco.policy_file import NumpyPolicy, load_policy
 
@@ -30,7 +30,8 @@ class FeatureController:
         self._prev_action = spec.actions.neutral()
         self._lag = spec.actions.neutral()
         self._lag_gain = lag_gain(spec)
-        self._integral = np.zeros(len(spec.integrators))
+        self._integrators = spec.integrators  # derived from the state names: once, not every tick
+        self._integral = np.zeros(len(self._integrators))
 
     def reset(self) -> None:
         """Restart the guidance (first target, path time zero)."""
@@ -38,7 +39,7 @@ class FeatureController:
         self._internals = {}
         self._prev_action = self.spec.actions.neutral()
         self._lag = self.spec.actions.neutral()
-        self._integral = np.zeros(len(self.spec.integrators))
+        self._integral = np.zeros(len(self._integrators))
 
     @property
     def done(self) -> bool:
@@ -71,10 +72,9 @@ class FeatureController:
             else:
                 values.append(getattr(state, n))
         x = np.array(values, float)
-        for k, (j, i, gain, decay) in enumerate(self.spec.integrators):
+        for k, (j, i, gain, decay) in enumerate(self._integrators):
             x[j] = self._integral[k]
-            if np.isfinite(x[i]):
-                self._integral[k] = decay * self._integral[k] + gain * x[i]
+            self._integral[k] = integral_step(self._integral[k], x[i], gain, decay)
         return x
 
     def action(self, x: np.ndarray) -> np.ndarray:

@@ -262,9 +262,15 @@ def is_computed(name: str) -> bool:
     return is_memory(name) or is_integral(name)
 
 
+def integral_step(level: float, error: float, gain: float, decay: float) -> float:
+    """One tick of an ``int.`` feature: ``decay level + gain error`` (a non-finite error adds nothing).
+    The controller in flight and :func:`integral_columns` offline both step with it."""
+    return decay * level + (gain * error if np.isfinite(error) else 0.0)
+
+
 def integral_columns(states: np.ndarray, spec: LearningSpec) -> dict[str, np.ndarray]:
     """The ``int.`` features at each tick from the other features (N, D), as the controller
-    integrates them in flight (a non-finite tick adds nothing)."""
+    integrates them in flight."""
     out: dict[str, np.ndarray] = {}
     for j, i, gain, decay in spec.integrators:
         source = np.asarray(states, float)[:, i]
@@ -272,7 +278,7 @@ def integral_columns(states: np.ndarray, spec: LearningSpec) -> dict[str, np.nda
         level = 0.0
         for k, e in enumerate(source):
             col[k] = level
-            level = decay * level + (gain * e if np.isfinite(e) else 0.0)
+            level = integral_step(level, e, gain, decay)
         out[spec.state_names[j]] = col
     return out
 

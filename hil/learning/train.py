@@ -33,6 +33,17 @@ HELD_OUT_MAX_SUPPORT = 800
 """The held-out check conditions an exact GP on at most this many of the other transitions."""
 
 
+def numeric_environment() -> dict[str, str]:
+    """The versions a training's numbers depend on, by package."""
+    out = {"python": platform.python_version()}
+    for name in ("numpy", "scipy", "jax", "jaxlib"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "absent"
+    return out
+
+
 @dataclass
 class TrainReport:
     """What a training iteration did and predicts (JSON-able through :meth:`as_dict`)."""
@@ -67,7 +78,7 @@ class TrainReport:
     compile_seconds: float = 0.0
     """The part of ``optimise_seconds`` spent compiling rollout programs (a process's first training
     of each shape); the time cap does not count it."""
-    environment: dict[str, str] = field(default_factory=lambda: numeric_environment())
+    environment: dict[str, str] = field(default_factory=numeric_environment)
     """Versions of what the numbers depend on (Python, numpy, scipy, jax, jaxlib): a seeded SIL
     campaign repeats exactly only in the same environment."""
     numerics: dict[str, int] = field(default_factory=dict)
@@ -78,17 +89,6 @@ class TrainReport:
     def as_dict(self) -> dict[str, Any]:
         """For the report file and the campaign table."""
         return dict(self.__dict__)
-
-
-def numeric_environment() -> dict[str, str]:
-    """The versions a training's numbers depend on, by package."""
-    out = {"python": platform.python_version()}
-    for name in ("numpy", "scipy", "jax", "jaxlib"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "absent"
-    return out
 
 
 MIN_PENALISED_BUDGET_S = 15.0
