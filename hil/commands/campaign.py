@@ -141,6 +141,8 @@ def comparison_table(summary: dict[str, Any]) -> Table:
     t.add_row("PID", _fmt(pid.get(metric)), _fmt(paper.get("pid")))
     t.add_row("PILCO (best tested policy)", _fmt(best.get(metric)), _fmt(paper.get("pilco")))
     t.add_row("first successful episode", _fmt(summary.get("first_success_episode")), _fmt(paper.get("episodes")))
+    if best.get("policy"):
+        t.caption = f"best policy: {best['policy']} (hil dive --controller policy --policy FILE)"
     return t
 
 

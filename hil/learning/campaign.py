@@ -345,7 +345,10 @@ class Campaign:
         # has a metric over its first seconds only, so any completed test ranks before it.
         best = min(policy_rows, key=lambda e: (bool(e.get("test_aborted")), e[self.metric])) if policy_rows else None
         successes = [e for e in policy_rows if e.get("success")]
-        best_success = min(successes, key=lambda e: e[self.metric]) if successes else None
+        keep = min(successes, key=lambda e: e[self.metric]) if successes else best
+        if keep is not None:
+            # the policy to fly from here on: the best test, not the last training's
+            keep = {**keep, "policy": training_of(self.state.trainings, keep["policy_hash"])["policy"]}
         return {
             "scenario": self.spec.scenario.name,
             "seed": self.settings.seed,
@@ -353,7 +356,7 @@ class Campaign:
             "episodes": self.state.episodes,
             "first_success_episode": self.first_success(),
             "pid": self.state.pid,
-            "pilco_best": best_success or best,
+            "pilco_best": keep,
             "paper": self.spec.scenario.paper.as_dict(self.metric),
         }
 

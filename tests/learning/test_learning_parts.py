@@ -97,10 +97,12 @@ def test_dataset_from_a_real_dive_matches_the_log(explore_log: Path, spec) -> No
     cost = saturating_cost(data.states, spec)
     assert np.all((0 <= cost) & (cost <= 1))
     # a scale mixture scores a flown dive as the mean of its widths' costs, as the search predicts it
+    wide = dataclasses.replace(spec, cost_widths=(1.0,))
     mixed = dataclasses.replace(spec, cost_widths=(1.0, 0.1))
-    narrow = dataclasses.replace(spec, cost_weights=tuple(w / 0.1**2 for w in spec.cost_weights))
+    narrow = dataclasses.replace(wide, cost_weights=tuple(w / 0.1**2 for w in spec.cost_weights))
     np.testing.assert_allclose(saturating_cost(data.states, mixed),
-                               0.5 * (cost + saturating_cost(data.states, narrow)), rtol=1e-12)
+                               0.5 * (saturating_cost(data.states, wide) + saturating_cost(data.states, narrow)),
+                               rtol=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -315,12 +317,16 @@ def test_summary_ranks_a_completed_test_before_a_short_aborted_one(tmp_path: Pat
     spec = learning_spec(sc, load_envelope())
     state = RunState.open(tmp_path / "run", CampaignSettings("path", "path"))
     state.episodes = [
-        {"index": 2, "controller": "policy", "rmse_m": 2.2, "test_aborted": True},  # cut short at 10 s
-        {"index": 3, "controller": "policy", "rmse_m": 6.6, "test_aborted": False},
-        {"index": 4, "controller": "policy", "rmse_m": 7.0, "test_aborted": False},
+        {"index": 2, "controller": "policy", "rmse_m": 2.2, "test_aborted": True, "policy_hash": "a"},  # cut short at 10 s
+        {"index": 3, "controller": "policy", "rmse_m": 6.6, "test_aborted": False, "policy_hash": "b"},
+        {"index": 4, "controller": "policy", "rmse_m": 7.0, "test_aborted": False, "policy_hash": "c"},
     ]
+    state.trainings = [{"iteration": i, "policy_hash": h, "policy": f"policies/policy-00{i}.json"}
+                       for i, h in ((1, "a"), (2, "b"), (3, "c"))]
     camp = Campaign(state, spec, flyer=None, hooks=CampaignHooks())  # type: ignore[arg-type]
-    assert camp.summary()["pilco_best"]["index"] == 3
+    best = camp.summary()["pilco_best"]
+    # the summary names the policy to fly on: the best test's, not the last training's
+    assert best["index"] == 3 and best["policy"] == "policies/policy-002.json"
 
 
 def test_a_learning_pitch_limit_tightens_the_penalty_and_breach_check_only_inward(tmp_path: Path) -> None:
