@@ -129,6 +129,7 @@ def heading_file(tmp_path: Path) -> Path:
     text = re.sub(r"(?m)^state = .*$", 'state = ["e_psi", "e_u"]', text)
     text = re.sub(r"(?m)^cost_target = .*$", "cost_target = [0.0, 0.0]", text)
     text = re.sub(r"(?m)^cost_weights = .*$", "cost_weights = [1.0, 4.0]", text)
+    text = re.sub(r"(?m)^cost_widths = .*$", "", text)
     text = re.sub(r"(?m)^channels = .*$", "", text)
     text = re.sub(r"(?m)^policy_inputs = .*$", 'policy_inputs = ["e_psi", "e_u", "r"]', text)
     path = tmp_path / "heading.toml"
