@@ -141,8 +141,6 @@ def comparison_table(summary: dict[str, Any]) -> Table:
     t.add_row("PID", _fmt(pid.get(metric)), _fmt(paper.get("pid")))
     t.add_row("PILCO (best tested policy)", _fmt(best.get(metric)), _fmt(paper.get("pilco")))
     t.add_row("first successful episode", _fmt(summary.get("first_success_episode")), _fmt(paper.get("episodes")))
-    if best.get("policy"):
-        t.caption = f"best policy: {best['policy']} (hil dive --controller policy --policy FILE)"
     return t
 
 
@@ -256,6 +254,9 @@ def campaign_command(scenario_name: str, run_dir: Path | None, url: str, plant: 
     console.print(_table(summary["episodes"], campaign.metric))
     console.print(comparison_table(summary))
     console.print(f"summary: {run_dir / 'summary.json'}; plots: {', '.join(p.name for p in plots)}")
+    best = (summary.get("pilco_best") or {}).get("policy")
+    if best:  # the best test's policy, not the last training's
+        console.print(f"best policy: {run_dir / best} (hil dive --controller policy --policy FILE)", soft_wrap=True)
 
 
 @click.command("train")
