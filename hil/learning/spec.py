@@ -93,6 +93,9 @@ class LearningSpec:
         policy_inputs: the state entries the policy sees (None: all). The rest is there for the
             dynamics model only: z, for the free surface, is needed to predict the first seconds of a
             dive from the surface, but a policy fed z meets on the test course depths it never flew.
+        policy_bounds: one bound per policy input, 0 for none (the scenario's [policy] input_bounds;
+            :class:`hil.pilco.propagate.RolloutSpec`): the policy sees the named inputs bounded, in
+            place of themselves.
         angle_indices: state entries that are wrapped angles; transitions across the wrap are unwrapped in
             the dataset. They are fed to PILCO as plain numbers (no sin/cos), which is sound while the
             envelope keeps turns under 180 deg.
@@ -117,6 +120,7 @@ class LearningSpec:
     bias_limit: tuple[tuple[float, float], ...] | float = float(np.pi / 2)
     policy_squash: str = "sin"
     policy_mask: tuple[tuple[bool, ...], ...] | None = None
+    policy_bounds: tuple[float, ...] = ()
 
     @property
     def state_dim(self) -> int:
@@ -214,6 +218,11 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
             raise LearningSpecError(f"{scenario.source}: policy_inputs {missing} are not in the learned state {list(names)}")
         policy_inputs = tuple(names.index(n) for n in policy_names)
     seen = [names[i] for i in policy_inputs] if policy_inputs is not None else list(names)
+    bounds = dict(pol.input_bounds or ())
+    if [n for n in bounds if n not in seen]:
+        raise LearningSpecError(f"{scenario.source}: input_bounds {sorted(set(bounds) - set(seen))} are not among "
+                                f"the policy's inputs {seen}")
+    policy_bounds = tuple(bounds.get(n, 0.0) for n in seen) if bounds else ()
     mask = None
     if channels is not None:
         chan = dict(channels)
@@ -243,6 +252,7 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         bias_limit=pol.bias_limit_rad if pol.bias_limit_rad is not None else float(np.pi / 2),
         policy_squash=pol.policy_squash,
         policy_mask=mask,
+        policy_bounds=policy_bounds,
     )
 
 

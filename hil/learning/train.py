@@ -129,7 +129,7 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         u_max=np.ones(spec.action_dim), init_mean=init_mean, init_cov=init_cov,
         cost_target=cost.target, cost_weights=cost.weights, cost_widths=cost.widths,
         state_limits=tuple((lim.index, lim.low, lim.high) for lim in (limits or [])), limit_weight=limit_weight,
-        policy_inputs=spec.policy_inputs, integrators=spec.integrators, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres,
+        policy_inputs=spec.policy_inputs, integrators=spec.integrators, policy_bounds=spec.policy_bounds, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres,
         policy_maxiter=recipe.policy_iterations, seed=seed,
         policy_time_budget=time_budget_s, policy_restarts=POLICY_RESTARTS, linear_bias_limit=spec.bias_limit,
         obs_noise=obs_noise, noise_gain_limit=NOISE_GAIN_LIMIT, policy_squash=spec.policy_squash,

@@ -25,7 +25,8 @@ class PilcoConfig:
         cost_widths: the saturating cost's scale mixture: the per-step cost is the mean of the costs
             with weights ``W / w^2`` for each width w, a number or one per cost dimension (``(1.0,)``:
             the cost with W alone; see :mod:`hil.pilco.cost`).
-        angle_indices, policy_inputs, dynamics_inputs, discount, integrators: see :class:`RolloutSpec`.
+        angle_indices, policy_inputs, dynamics_inputs, discount, integrators, policy_bounds: see
+            :class:`RolloutSpec`.
         policy_kind: "rbf" or "linear"; n_centres: RBF centres.
         policy_squash: saturation of the policy output, "sin" (``u_max sin u0``) or "sat" (MATLAB
             PILCO's gSat ``u_max (9 sin u0 + sin 3 u0) / 8``: full force over a wider band of u0).
@@ -90,6 +91,7 @@ class PilcoConfig:
     dynamics_inputs: tuple[int, ...] | None = None
     discount: float = 1.0
     integrators: tuple[tuple[int, int, float, float], ...] = ()
+    policy_bounds: tuple[float, ...] = ()
     dt: float | None = None
     policy_kind: str = "rbf"
     n_centres: int = 10
@@ -130,6 +132,7 @@ class PilcoConfig:
             self.dynamics_inputs,
             self.discount,
             tuple(tuple(e) for e in self.integrators),
+            tuple(self.policy_bounds),
         )
 
     def cost(self) -> SaturatingCost:

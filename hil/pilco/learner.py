@@ -30,10 +30,15 @@ from hil.pilco.config import PilcoConfig
 from hil.pilco.dataset import Dataset
 from hil.pilco.errors import ConfigError, NonFiniteError, NumericalError
 from hil.pilco.gp import GPFitConfig, GPHyperparameters, GPModel, fit_gp
-from hil.pilco.moments import augment_moments
-from hil.pilco.optimise import PolicyOptResult, evaluate_policy, loop_arrays, predict_trajectory
+from hil.pilco.moments import augment_moments, bounded_moments
+from hil.pilco.optimise import (
+    PolicyOptResult,
+    evaluate_policy,
+    loop_arrays,
+    predict_trajectory,
+)
 from hil.pilco.policy import LinearPolicy, Params, Policy, RBFPolicy
-from hil.pilco.policy_file import NumpyPolicy, augment, save_policy
+from hil.pilco.policy_file import NumpyPolicy, augment, bound_inputs, save_policy
 from hil.pilco.posterior import GPPosterior, bucket_size, pad_posterior
 from hil.pilco.propagate import LoopArrays, with_cov_jitter
 from hil.pilco.records import Environment, TrialRecord, new_numerics
@@ -91,7 +96,8 @@ class PilcoLearner:
             jnp.asarray(config.init_mean, dtype=jnp.float64), jnp.asarray(config.init_cov, dtype=jnp.float64),
             self.spec.angle_indices))
         pin = list(self.spec.policy_index)
-        self._init_inputs = (mz[pin], cz[np.ix_(pin, pin)] + 1e-12 * np.eye(len(pin)))
+        mp, cp, _ = bounded_moments(jnp.asarray(mz[pin]), jnp.asarray(cz[np.ix_(pin, pin)]), self.spec.policy_bounds)
+        self._init_inputs = (np.asarray(mp, float), np.asarray(cp, float) + 1e-12 * np.eye(len(pin)))
         self.params: Params = self._draw_params()
         self.model: GPModel | None = None
         self.history: list[TrialRecord] = []
@@ -110,6 +116,7 @@ class PilcoLearner:
             arrays=self.policy.export(self.params),
             metadata=meta,
             squash=self.config.policy_squash,
+            input_bounds=self.spec.policy_bounds,
         )
 
     def set_policy(self, policy: NumpyPolicy) -> None:
@@ -121,13 +128,14 @@ class PilcoLearner:
             ConfigError: the policy's kind, squash or shapes do not match this learner.
         """
         saved = (policy.kind, policy.squash, policy.state_dim, policy.action_dim)
-        same = (*saved, policy.angle_indices, policy.policy_inputs) == (
+        same = (*saved, policy.angle_indices, policy.policy_inputs, _bounds_of(policy.input_bounds)) == (
             self.config.policy_kind,
             self.config.policy_squash,
             self.config.state_dim,
             self.config.action_dim,
             self.spec.angle_indices,
             self.spec.policy_index,
+            _bounds_of(self.spec.policy_bounds),
         )
         if not same:
             raise ConfigError("saved policy does not match this learner (kind, squash, dimensions or inputs)")
@@ -220,8 +228,10 @@ class PilcoLearner:
         return self.policy.masked(params, self.config.linear_mask)
 
     def _features(self, states: np.ndarray) -> np.ndarray:
-        """The policy's inputs z[policy_inputs] for states (N, D), z = [x, sin x_a, cos x_a]."""
-        return augment(states, self.spec.angle_indices)[:, list(self.spec.policy_index)]
+        """The policy's inputs z[policy_inputs] for states (N, D), z = [x, sin x_a, cos x_a], bounded
+        as the policy sees them (``policy_bounds``)."""
+        return bound_inputs(augment(states, self.spec.angle_indices)[:, list(self.spec.policy_index)],
+                            self.spec.policy_bounds)
 
     def imitate(self, states: np.ndarray, actions: np.ndarray) -> None:
         """Set the linear policy to the least-squares fit of (state, action) pairs, e.g. a
@@ -386,3 +396,8 @@ class PilcoLearner:
         self.history.append(rec)
         return rec
 
+
+
+def _bounds_of(bounds: tuple[float, ...]) -> tuple[float, ...]:
+    """Input bounds compared as the policy applies them: all zero is none."""
+    return tuple(float(b) for b in bounds) if any(b > 0.0 for b in bounds) else ()

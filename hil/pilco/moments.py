@@ -232,3 +232,23 @@ def augment_moments(m: Any, s: Any, angle_idx: tuple[int, ...]) -> tuple[Any, An
     mz = jnp.concatenate([m, mt])
     sz = jnp.block([[s, cross], [cross.T, vt]])
     return mz, sz
+
+
+def bounded_moments(m: Any, s: Any, bounds: tuple[float, ...]) -> tuple[Any, Any, Any]:
+    """Joint Gaussian of ``p'``: p ~ N(m, S) with each entry j of ``bounds[j] > 0`` replaced by
+    ``b_j sin(clip(p_j / b_j, -pi/2, pi/2))`` (slope 1 at 0, flat at +-b_j beyond +-pi b_j / 2).
+
+    Returns the mean, the covariance and ``G = S^-1 cov[p, p']`` (a chain factor: a map f of p'
+    with ``C' = S'^-1 cov[p', f]`` has ``C = G C'`` as seen from p). Each bounded entry depends on
+    its own input only, so ``cov[p, y_j] = S[:, j] E[y_j']`` (Stein), and ``G`` is the identity
+    with the slopes on the bounded diagonal.
+    """
+    idx = np.flatnonzero(np.asarray(bounds, float) > 0.0)
+    if idx.size == 0:
+        return m, s, None
+    b = jnp.asarray(np.asarray(bounds, float)[idx])
+    my, vy, cy = clipped_sin_moments(m[idx] / b, s[np.ix_(idx, idx)] / jnp.outer(b, b), b)
+    g = jnp.eye(m.shape[0], dtype=m.dtype).at[idx, idx].set(jnp.diag(cy) / b)
+    # G^T S G is the first Mehler term everywhere; the bounded block takes the full one (PSD on top)
+    s2 = (g.T @ s @ g).at[np.ix_(idx, idx)].set(vy)
+    return m.at[idx].set(my), s2, g

@@ -12,6 +12,8 @@ File layout::
 
 plus ``"squash": "sat"`` for a gSat policy or ``"sin_clip"`` for a sine that holds its peak beyond
 +-pi/2; without the key the squash is the sine (so sine policies are written exactly as before).
+``"input_bounds": [Dp floats]`` bounds the policy's inputs (:func:`bound_inputs`; 0: that input as it
+is), in files of version 2 only; without the key (version 1) no input is bounded.
 
 Arrays: rbf: centres (N, Dp), beta (N, F), lengthscales (F, Dp); linear: weights (F, Dp), bias (F,).
 """
@@ -36,6 +38,9 @@ from hil.pilco.errors import (
 
 FORMAT = "mullaya-pilco-policy"
 VERSION = 1
+#: Files of a policy with bounded inputs are version 2: a version-1 reader would ignore the bounds
+#: and fly another policy, so it must refuse them instead. Both versions are read.
+BOUNDED_VERSION = 2
 _REQUIRED = (
     "format",
     "version",
@@ -64,6 +69,18 @@ def _sin_clip(u0: np.ndarray) -> np.ndarray:
 SQUASHES: dict[str, Callable[[np.ndarray], np.ndarray]] = {"sin": np.sin, "sat": _sat, "sin_clip": _sin_clip}
 
 
+def bound_inputs(p: np.ndarray, bounds: tuple[float, ...]) -> np.ndarray:
+    """Policy inputs p (..., Dp) with each entry j of ``bounds[j] > 0`` replaced by
+    ``b_j sin(clip(p_j / b_j, -pi/2, pi/2))``: the input itself near 0, at most b_j in size
+    (the moment-matched twin is :func:`hil.pilco.moments.bounded_moments`)."""
+    b = np.asarray(bounds, float)
+    if not b.size or not np.any(b > 0.0):
+        return p
+    on = b > 0.0
+    safe = np.where(on, b, 1.0)
+    return np.where(on, safe * np.sin(np.clip(p / safe, -np.pi / 2, np.pi / 2)), p)
+
+
 def augment(x: np.ndarray, angle_indices: tuple[int, ...] | list[int]) -> np.ndarray:
     """``z = [x, sin x_a, cos x_a]`` for states x (..., D); ``z = x`` without angles."""
     x = np.asarray(x, dtype=np.float64)
@@ -86,6 +103,7 @@ class NumpyPolicy:
     arrays: dict[str, np.ndarray]
     metadata: dict[str, Any] = field(default_factory=dict)
     squash: str = "sin"
+    input_bounds: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -95,7 +113,7 @@ class NumpyPolicy:
         x = np.asarray(state, dtype=np.float64)
         if x.shape[-1] != self.state_dim or x.ndim > 2:
             raise ConfigError(f"policy expects states of dimension {self.state_dim}, got shape {x.shape}")
-        p = augment(x, self.angle_indices)[..., list(self.policy_inputs)]
+        p = bound_inputs(augment(x, self.angle_indices)[..., list(self.policy_inputs)], self.input_bounds)
         if self.kind == "linear":
             return p @ self.arrays["weights"].T + self.arrays["bias"]
         c, beta, ls = self.arrays["centres"], self.arrays["beta"], self.arrays["lengthscales"]
@@ -121,7 +139,7 @@ class NumpyPolicy:
         """The JSON document (with its hash)."""
         body = {
             "format": FORMAT,
-            "version": VERSION,
+            "version": BOUNDED_VERSION if any(b > 0.0 for b in self.input_bounds) else VERSION,
             "kind": self.kind,
             "state_dim": self.state_dim,
             "action_dim": self.action_dim,
@@ -133,6 +151,8 @@ class NumpyPolicy:
         }
         if self.squash != "sin":
             body["squash"] = self.squash
+        if any(b > 0.0 for b in self.input_bounds):
+            body["input_bounds"] = list(self.input_bounds)
         body["sha256"] = content_hash(body)
         return body
 
@@ -156,6 +176,9 @@ def _validate(p: NumpyPolicy) -> None:
     if any(not 0 <= a < d for a in p.angle_indices) or any(not 0 <= i < dz for i in p.policy_inputs):
         raise PolicyFileFormatError(f"angle_indices/policy_inputs out of range for state_dim {d}")
     dp = len(p.policy_inputs)
+    b = np.asarray(p.input_bounds, float)
+    if b.size and (b.shape != (dp,) or not np.all(np.isfinite(b)) or np.any(b < 0.0)):
+        raise PolicyFileFormatError(f"input_bounds must be {dp} finite numbers >= 0, got {list(p.input_bounds)}")
     arr = p.arrays
     if p.kind == "rbf":
         n = arr["centres"].shape[0] if arr["centres"].ndim == 2 else -1
@@ -185,10 +208,13 @@ def policy_from_dict(doc: Any) -> NumpyPolicy:
         raise PolicyFileFormatError("policy file must hold a JSON object")
     if doc.get("format") != FORMAT:
         raise PolicyFileVersionError(f"not a policy file: format {doc.get('format')!r}, expected {FORMAT!r}")
-    if doc.get("version") != VERSION:
+    if doc.get("version") not in (VERSION, BOUNDED_VERSION):
         raise PolicyFileVersionError(
-            f"policy file version {doc.get('version')!r} is not supported (this reader: {VERSION})"
+            f"policy file version {doc.get('version')!r} is not supported (this reader: {VERSION}, {BOUNDED_VERSION})"
         )
+    if ("input_bounds" in doc) != (doc["version"] == BOUNDED_VERSION):
+        raise PolicyFileFormatError(f"policy file version {doc['version']} "
+                                    f"{'lacks' if 'input_bounds' not in doc else 'may not hold'} input_bounds")
     missing = [k for k in _REQUIRED if k not in doc]
     if missing:
         raise PolicyFileFormatError(f"policy file lacks keys {missing}")
@@ -210,6 +236,7 @@ def policy_from_dict(doc: Any) -> NumpyPolicy:
             arrays=arrays,
             metadata=dict(doc["metadata"]),
             squash=str(doc.get("squash", "sin")),
+            input_bounds=tuple(float(b) for b in doc.get("input_bounds", ())),
         )
     except (TypeError, ValueError) as exc:
         if isinstance(exc, PolicyFileFormatError):

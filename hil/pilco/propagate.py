@@ -18,7 +18,12 @@ import numpy as np
 from hil.pilco._jax import jax, jnp
 from hil.pilco.cost import saturating_cost_moments
 from hil.pilco.errors import ConfigError
-from hil.pilco.moments import augment_moments, gp_moments, variance_weights
+from hil.pilco.moments import (
+    augment_moments,
+    bounded_moments,
+    gp_moments,
+    variance_weights,
+)
 from hil.pilco.policy import Params, Policy, action_moments
 from hil.pilco.posterior import GPPosterior
 
@@ -39,6 +44,10 @@ class RolloutSpec:
             action). Known, not learned: the dynamics model neither predicts it nor takes it as an
             input, so the default ``dynamics_inputs`` leave it out and an explicit one may not
             name it.
+        policy_bounds: one bound per policy input (0: none): the policy sees
+            ``b sin(clip(p / b, -pi/2, pi/2))`` of input p, itself near 0 and at most b in size
+            (:func:`~hil.pilco.moments.bounded_moments`), so that one gain can be high near the
+            target and still bounded far from it. Empty: no input bounded.
     """
 
     state_dim: int
@@ -49,6 +58,7 @@ class RolloutSpec:
     dynamics_inputs: tuple[int, ...] | None = None
     discount: float = 1.0
     integrators: tuple[tuple[int, int, float, float], ...] = ()
+    policy_bounds: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         d, k = self.state_dim, len(self.angle_indices)
@@ -68,6 +78,10 @@ class RolloutSpec:
         if set(self.dynamics_index) & set(held):
             raise ConfigError(f"dynamics_inputs {self.dynamics_index} name integrator states {held}: their step is known")
         object.__setattr__(self, "angle_indices", tuple(int(a) for a in self.angle_indices))
+        bounds = tuple(float(b) for b in self.policy_bounds)
+        if bounds and (len(bounds) != len(self.policy_index) or not all(np.isfinite(b) and b >= 0.0 for b in bounds)):
+            raise ConfigError(f"policy_bounds {bounds} must be {len(self.policy_index)} finite numbers >= 0")
+        object.__setattr__(self, "policy_bounds", bounds)
         if self.horizon < 1:
             raise ConfigError("horizon must be >= 1")
 
@@ -182,7 +196,10 @@ def step_moments(
     # The policy acts on a measurement: high gains on a noisy input spread the action, and through
     # the model the next state, so they cost what they cost in flight.
     mzn, szn = (mz, sz) if obs_noise is None else augment_moments(m, s + jnp.diag(obs_noise), spec.angle_indices)
-    mu, su, cu = action_moments(policy, params, mzn[pi], szn[np.ix_(pi, pi)], u_max)
+    mp, sp, bound = bounded_moments(mzn[pi], szn[np.ix_(pi, pi)], spec.policy_bounds)
+    mu, su, cu = action_moments(policy, params, mp, sp, u_max)
+    if bound is not None:
+        cu = bound @ cu
     # cov(z, u) = cov(z, z_measured) S_measured^-1 cov(z_measured, u): the noise is independent of z.
     czu = sz[:, pi] @ cu
     my = jnp.concatenate([mz, mu])

@@ -249,6 +249,22 @@ def _read_channels(sec: Section, actions: tuple[str, ...], allowed: tuple[str, .
     return tuple(out)
 
 
+def _read_input_bounds(sec: Section, allowed: tuple[str, ...]) -> tuple[tuple[str, float], ...]:
+    """``input_bounds = {input name = bound}``: the policy sees ``b sin(clip(x / b, -pi/2, pi/2))``."""
+    value = sec.raw("input_bounds")
+    if not isinstance(value, dict) or not value:
+        raise sec.fail("input_bounds", f"expected a table of input name = bound, got {value!r}")
+    out = []
+    for name, bound in value.items():
+        if name not in allowed:
+            raise sec.fail("input_bounds", f"unknown input {name!r}")
+        b = sec._as_float(f"input_bounds.{name}", bound)
+        if not (math.isfinite(b) and b > 0.0):
+            raise sec.fail("input_bounds", f"{name}: the bound must be a positive number, got {bound!r}")
+        out.append((name, b))
+    return tuple(out)
+
+
 def _read_policy(sec: Section, guidance_states: tuple[str, ...]) -> PolicySpec:
     state = sec.names("state", guidance_states)
     actions = sec.names("actions", ACTION_NAMES)
@@ -268,6 +284,7 @@ def _read_policy(sec: Section, guidance_states: tuple[str, ...]) -> PolicySpec:
         policy_squash=sec.text("policy_squash", "sin", choices=("sin", "sat", "sin_clip")),
         channels=_read_channels(sec, actions, state + EXTRA_STATE_NAMES + memory) if sec.has("channels") else None,
         cost_widths=_read_cost_widths(sec, len(state)),
+        input_bounds=_read_input_bounds(sec, state + EXTRA_STATE_NAMES + memory) if sec.has("input_bounds") else None,
     )  # fmt: skip
     sec.close()
     fin_max = math.degrees(MAX_FIN_ANGLE_RAD)

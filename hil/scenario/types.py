@@ -95,7 +95,9 @@ class PolicySpec:
     output (``hil.pilco.policy.SQUASH_MOMENTS``), the linear policy's channels: per action, the
     inputs it may use (None: all; an action not named uses all), and the widths of the cost's scale
     mixture (``hil.pilco.cost``; each a number or one per state, dividing the weights by its square,
-    the costs averaged)."""
+    the costs averaged), and the policy's bounded inputs: per input name, the bound b of
+    ``b sin(clip(x / b, -pi/2, pi/2))``, in the input's unit (``hil.pilco.propagate.RolloutSpec``;
+    None: none)."""
 
     state_names: tuple[str, ...]
     actions: tuple[str, ...]
@@ -114,6 +116,7 @@ class PolicySpec:
     policy_squash: str = "sin"
     channels: tuple[tuple[str, tuple[str, ...]], ...] | None = None
     cost_widths: tuple[float | tuple[float, ...], ...] = (1.0,)
+    input_bounds: tuple[tuple[str, float], ...] | None = None
 
 
 @dataclass(frozen=True)

@@ -28,9 +28,10 @@ from hil.learning.dataset import (
 from hil.learning.runstate import RunDirError, RunState, warm_start_iteration
 from hil.learning.settings import CampaignSettings
 from hil.learning.spec import BreachLimit, LearningSpecError, learning_spec, saturating_cost
-from hil.learning.train import breach_probability, initial_distribution
+from hil.learning.train import breach_probability, initial_distribution, pilco_config
 from hil.logs import read_episode
 from hil.navigation.ekf import NavNoise
+from hil.pilco import PilcoLearner
 from hil.safety.config import load_envelope, tightened_by
 from hil.scenario import Recipe, ScenarioError, load_scenario
 
@@ -204,6 +205,29 @@ def test_channels_mask_the_policy_inputs_by_action(tmp_path: Path) -> None:
     with pytest.raises(LearningSpecError, match="not among the policy's inputs"):
         learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
     assert learning_spec(sc, load_envelope(), extra_state=("q", "r")).policy_mask is None, "an override sets them aside"
+
+
+def test_input_bounds_bound_the_named_policy_inputs(tmp_path: Path) -> None:
+    text = (resources.files("hil") / "scenarios" / "depth.toml").read_text()
+    path = tmp_path / "bounded.toml"
+    shipped = next(line for line in text.splitlines() if line.startswith("input_bounds ="))
+    path.write_text(text.replace(shipped, "input_bounds = { e_z = 1.5, q = 0.2 }"))
+    sc = load_scenario(path)
+    spec = learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
+    inputs = [spec.state_names[i] for i in spec.policy_inputs]
+    # a bounded input takes its own place among the policy's inputs, in the same channel
+    assert list(zip(inputs, spec.policy_bounds)) == [
+        ("e_psi", 0.0), ("e_theta", 0.0), ("e_u", 0.0), ("e_z", 1.5), ("q", 0.2), ("r", 0.0), ("lag.propeller_rpm", 0.0)]
+    elevator = dict(zip(spec.actions.names, spec.policy_mask))["elevator_rad"]
+    assert [n for n, m in zip(inputs, elevator) if m] == ["e_theta", "e_z", "q"]
+    assert learning_spec(load_scenario("waypoint"), load_envelope()).policy_bounds == ()
+    learner = PilcoLearner(pilco_config(spec, np.zeros(spec.state_dim), np.eye(spec.state_dim), Recipe(), seed=0))
+    flown = learner.numpy_policy()  # what the controller flies bounds what the rollouts bound
+    assert learner.spec.policy_bounds == flown.input_bounds == spec.policy_bounds
+    path.write_text(text.replace(shipped, "input_bounds = { z = 1.0 }"))
+    sc = load_scenario(path)  # z is in the learned state, but the depth policy does not see it
+    with pytest.raises(LearningSpecError, match="input_bounds"):
+        learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
 
 
 def test_measurement_noise_is_what_smoothing_removed_pooled_by_ticks(explore_log: Path, spec) -> None:  # type: ignore[no-untyped-def]

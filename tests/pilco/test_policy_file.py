@@ -119,9 +119,9 @@ def test_corrupted_content_is_a_hash_error(tmp_path: Path) -> None:
 
 def test_wrong_version_and_format(tmp_path: Path) -> None:
     doc = _rbf_policy().to_dict()
-    doc["version"] = 2
+    doc["version"] = 3
     _write(tmp_path / "v.json", doc)
-    with pytest.raises(PolicyFileVersionError, match="version 2"):
+    with pytest.raises(PolicyFileVersionError, match="version 3"):
         load_policy(tmp_path / "v.json")
     _write(tmp_path / "f.json", {"format": "something-else"})
     with pytest.raises(PolicyFileVersionError, match="not a policy file"):
