@@ -128,14 +128,14 @@ class PilcoLearner:
             ConfigError: the policy's kind, squash or shapes do not match this learner.
         """
         saved = (policy.kind, policy.squash, policy.state_dim, policy.action_dim)
-        same = (*saved, policy.angle_indices, policy.policy_inputs, _bounds_of(policy.input_bounds)) == (
+        same = (*saved, policy.angle_indices, policy.policy_inputs, policy.input_bounds) == (
             self.config.policy_kind,
             self.config.policy_squash,
             self.config.state_dim,
             self.config.action_dim,
             self.spec.angle_indices,
             self.spec.policy_index,
-            _bounds_of(self.spec.policy_bounds),
+            self.spec.policy_bounds,
         )
         if not same:
             raise ConfigError("saved policy does not match this learner (kind, squash, dimensions or inputs)")
@@ -396,8 +396,3 @@ class PilcoLearner:
         self.history.append(rec)
         return rec
 
-
-
-def _bounds_of(bounds: tuple[float, ...]) -> tuple[float, ...]:
-    """Input bounds compared as the policy applies them: all zero is none."""
-    return tuple(float(b) for b in bounds) if any(b > 0.0 for b in bounds) else ()

@@ -107,6 +107,8 @@ class NumpyPolicy:
 
     def __post_init__(self) -> None:
         _validate(self)
+        bounds = tuple(float(b) for b in self.input_bounds)
+        object.__setattr__(self, "input_bounds", bounds if any(b > 0.0 for b in bounds) else ())  # all 0: none
 
     def unsquashed(self, state: np.ndarray) -> np.ndarray:
         """Policy output before the sine squash, (F,) for a state (D,) or (N, F) for (N, D)."""

@@ -81,7 +81,7 @@ class RolloutSpec:
         bounds = tuple(float(b) for b in self.policy_bounds)
         if bounds and (len(bounds) != len(self.policy_index) or not all(np.isfinite(b) and b >= 0.0 for b in bounds)):
             raise ConfigError(f"policy_bounds {bounds} must be {len(self.policy_index)} finite numbers >= 0")
-        object.__setattr__(self, "policy_bounds", bounds)
+        object.__setattr__(self, "policy_bounds", bounds if any(b > 0.0 for b in bounds) else ())  # all 0: none
         if self.horizon < 1:
             raise ConfigError("horizon must be >= 1")
 

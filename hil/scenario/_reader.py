@@ -231,13 +231,18 @@ def _read_bias_limit(sec: Section, n_actions: int) -> tuple[tuple[float, float],
     return tuple(out) * (n_actions if len(values) == 1 else 1)
 
 
+def _table(sec: Section, key: str, entries: str) -> dict[str, Any]:
+    """The non-empty TOML table at ``key`` (its entries described as ``entries`` in the error)."""
+    value = sec.raw(key)
+    if not isinstance(value, dict) or not value:
+        raise sec.fail(key, f"expected a table of {entries}, got {value!r}")
+    return value
+
+
 def _read_channels(sec: Section, actions: tuple[str, ...], allowed: tuple[str, ...]) -> tuple[tuple[str, tuple[str, ...]], ...]:
     """``channels = {action = [input names]}``: the inputs each named action's gains may use."""
-    value = sec.raw("channels")
-    if not isinstance(value, dict) or not value:
-        raise sec.fail("channels", f"expected a table of action = [input names], got {value!r}")
     out = []
-    for action, names in value.items():
+    for action, names in _table(sec, "channels", "action = [input names]").items():
         if action not in actions:
             raise sec.fail("channels", f"unknown action {action!r} (actions: {', '.join(actions)})")
         if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
@@ -251,11 +256,8 @@ def _read_channels(sec: Section, actions: tuple[str, ...], allowed: tuple[str, .
 
 def _read_input_bounds(sec: Section, allowed: tuple[str, ...]) -> tuple[tuple[str, float], ...]:
     """``input_bounds = {input name = bound}``: the policy sees ``b sin(clip(x / b, -pi/2, pi/2))``."""
-    value = sec.raw("input_bounds")
-    if not isinstance(value, dict) or not value:
-        raise sec.fail("input_bounds", f"expected a table of input name = bound, got {value!r}")
     out = []
-    for name, bound in value.items():
+    for name, bound in _table(sec, "input_bounds", "input name = bound").items():
         if name not in allowed:
             raise sec.fail("input_bounds", f"unknown input {name!r}")
         b = sec._as_float(f"input_bounds.{name}", bound)

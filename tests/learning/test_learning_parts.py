@@ -32,6 +32,7 @@ from hil.learning.train import breach_probability, initial_distribution, pilco_c
 from hil.logs import read_episode
 from hil.navigation.ekf import NavNoise
 from hil.pilco import PilcoLearner
+from hil.pilco.errors import ConfigError
 from hil.safety.config import load_envelope, tightened_by
 from hil.scenario import Recipe, ScenarioError, load_scenario
 
@@ -224,6 +225,8 @@ def test_input_bounds_bound_the_named_policy_inputs(tmp_path: Path) -> None:
     learner = PilcoLearner(pilco_config(spec, np.zeros(spec.state_dim), np.eye(spec.state_dim), Recipe(), seed=0))
     flown = learner.numpy_policy()  # what the controller flies bounds what the rollouts bound
     assert learner.spec.policy_bounds == flown.input_bounds == spec.policy_bounds
+    with pytest.raises(ConfigError, match="does not match"):  # a warm start from another map of the inputs
+        learner.set_policy(dataclasses.replace(flown, input_bounds=()))
     path.write_text(text.replace(shipped, "input_bounds = { z = 1.0 }"))
     sc = load_scenario(path)  # z is in the learned state, but the depth policy does not see it
     with pytest.raises(LearningSpecError, match="input_bounds"):
