@@ -219,9 +219,9 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         policy_inputs = tuple(names.index(n) for n in policy_names)
     seen = [names[i] for i in policy_inputs] if policy_inputs is not None else list(names)
     bounds = dict(pol.input_bounds or ())
-    if [n for n in bounds if n not in seen]:
-        raise LearningSpecError(f"{scenario.source}: input_bounds {sorted(set(bounds) - set(seen))} are not among "
-                                f"the policy's inputs {seen}")
+    unseen = sorted(set(bounds) - set(seen))
+    if unseen:
+        raise LearningSpecError(f"{scenario.source}: input_bounds {unseen} are not among the policy's inputs {seen}")
     policy_bounds = tuple(bounds.get(n, 0.0) for n in seen) if bounds else ()
     mask = None
     if channels is not None:

@@ -243,10 +243,11 @@ def bounded_moments(m: Any, s: Any, bounds: tuple[float, ...]) -> tuple[Any, Any
     its own input only, so ``cov[p, y_j] = S[:, j] E[y_j']`` (Stein), and ``G`` is the identity
     with the slopes on the bounded diagonal.
     """
-    idx = np.flatnonzero(np.asarray(bounds, float) > 0.0)
+    all_b = np.asarray(bounds, float)
+    idx = np.flatnonzero(all_b > 0.0)
     if idx.size == 0:
         return m, s, None
-    b = jnp.asarray(np.asarray(bounds, float)[idx])
+    b = jnp.asarray(all_b[idx])
     my, vy, cy = clipped_sin_moments(m[idx] / b, s[np.ix_(idx, idx)] / jnp.outer(b, b), b)
     g = jnp.eye(m.shape[0], dtype=m.dtype).at[idx, idx].set(jnp.diag(cy) / b)
     # G^T S G is the first Mehler term everywhere; the bounded block takes the full one (PSD on top)

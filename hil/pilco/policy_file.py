@@ -69,6 +69,12 @@ def _sin_clip(u0: np.ndarray) -> np.ndarray:
 SQUASHES: dict[str, Callable[[np.ndarray], np.ndarray]] = {"sin": np.sin, "sat": _sat, "sin_clip": _sin_clip}
 
 
+def input_bounds_of(bounds: Any) -> tuple[float, ...]:
+    """Bounds as the policy applies them: floats, and none at all when every one is 0."""
+    out = tuple(float(b) for b in bounds)
+    return out if any(b > 0.0 for b in out) else ()
+
+
 def bound_inputs(p: np.ndarray, bounds: tuple[float, ...]) -> np.ndarray:
     """Policy inputs p (..., Dp) with each entry j of ``bounds[j] > 0`` replaced by
     ``b_j sin(clip(p_j / b_j, -pi/2, pi/2))``: the input itself near 0, at most b_j in size
@@ -107,8 +113,7 @@ class NumpyPolicy:
 
     def __post_init__(self) -> None:
         _validate(self)
-        bounds = tuple(float(b) for b in self.input_bounds)
-        object.__setattr__(self, "input_bounds", bounds if any(b > 0.0 for b in bounds) else ())  # all 0: none
+        object.__setattr__(self, "input_bounds", input_bounds_of(self.input_bounds))
 
     def unsquashed(self, state: np.ndarray) -> np.ndarray:
         """Policy output before the sine squash, (F,) for a state (D,) or (N, F) for (N, D)."""
@@ -141,7 +146,7 @@ class NumpyPolicy:
         """The JSON document (with its hash)."""
         body = {
             "format": FORMAT,
-            "version": BOUNDED_VERSION if any(b > 0.0 for b in self.input_bounds) else VERSION,
+            "version": BOUNDED_VERSION if self.input_bounds else VERSION,
             "kind": self.kind,
             "state_dim": self.state_dim,
             "action_dim": self.action_dim,
@@ -153,7 +158,7 @@ class NumpyPolicy:
         }
         if self.squash != "sin":
             body["squash"] = self.squash
-        if any(b > 0.0 for b in self.input_bounds):
+        if self.input_bounds:
             body["input_bounds"] = list(self.input_bounds)
         body["sha256"] = content_hash(body)
         return body

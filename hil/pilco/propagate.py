@@ -25,6 +25,7 @@ from hil.pilco.moments import (
     variance_weights,
 )
 from hil.pilco.policy import Params, Policy, action_moments
+from hil.pilco.policy_file import input_bounds_of
 from hil.pilco.posterior import GPPosterior
 
 
@@ -81,7 +82,7 @@ class RolloutSpec:
         bounds = tuple(float(b) for b in self.policy_bounds)
         if bounds and (len(bounds) != len(self.policy_index) or not all(np.isfinite(b) and b >= 0.0 for b in bounds)):
             raise ConfigError(f"policy_bounds {bounds} must be {len(self.policy_index)} finite numbers >= 0")
-        object.__setattr__(self, "policy_bounds", bounds if any(b > 0.0 for b in bounds) else ())  # all 0: none
+        object.__setattr__(self, "policy_bounds", input_bounds_of(bounds))
         if self.horizon < 1:
             raise ConfigError("horizon must be >= 1")
 
