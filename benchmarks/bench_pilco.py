@@ -39,8 +39,6 @@ from pathlib import Path
 
 import numpy as np
 
-from hil.learning.settings import POLICY_TIME_BUDGET_S
-
 # (label, state dim E, actions F, points n, horizon H, sparse threshold, inducing m)
 # The issue's sizes (state 3-4), then the campaigns' own learning states (the paper's errors plus
 # q, r and the previous propeller action: 6 and 7), each at the scenario defaults (FITC above 400
@@ -211,13 +209,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", type=int, default=None)
     ap.add_argument("--maxiter", type=int, default=30)
-    ap.add_argument("--budget", type=float, default=POLICY_TIME_BUDGET_S,
+    ap.add_argument("--budget", type=float, default=None,
                     help="wall-clock cap of one policy optimisation, s (the campaigns' default; 0: none)")
     ap.add_argument("--json", action="store_true", help="print the raw figures as JSON (one case)")
     ap.add_argument("--probe", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--compare", metavar="REV", default=None,
                     help="also run each case with the library of git revision REV (a temporary worktree)")
     args = ap.parse_args()
+    if args.budget is None:
+        # Imported here, not at the top: with --compare this harness also runs on an older library,
+        # whose hil.learning may predate the module; the subprocesses are always given --budget.
+        from hil.learning.settings import POLICY_TIME_BUDGET_S
+
+        args.budget = POLICY_TIME_BUDGET_S
     if args.probe is not None:
         print(json.dumps(probe(args.probe, args.maxiter)))
         return

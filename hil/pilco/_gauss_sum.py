@@ -15,7 +15,9 @@ from hil.pilco._jax import jax, jnp
 
 
 #: Largest n * m whose Q is kept for the backward pass (8 bytes an entry, per pair and rollout step).
-STORE_LIMIT = 40_000
+#: Beyond about 100 x 100 the stored Qs of a whole rollout outgrow the caches, and writing them out
+#: and reading them back costs more than the exp and matmul that rebuild them.
+STORE_LIMIT = 10_000
 
 
 def _q(qa: Any, qb: Any, za: Any, zb: Any) -> Any:
