@@ -80,9 +80,11 @@ def test_a_closed_loop_with_a_bounded_input_matches_monte_carlo() -> None:
         sd = x.std(0)
         np.testing.assert_allclose(traj["state_mean"][t], x.mean(0), atol=0.05 * sd.max())
         np.testing.assert_allclose(traj["state_cov"][t], np.cov(x.T), atol=0.1 * sd.max() ** 2)
-    # the bound is what the loop sees: without it the same gains act on x0 = 0.8 in full
-    free = predict_trajectory(policy, params, post, _loop(())[0], _arrays(_loop(())[0], m0, s0))
-    assert abs(free["action_mean"][0] - traj["action_mean"][0]) > 0.3
+    # the bound is what the loop sees: without it the same gains act on x0 = 0.8 in full, and the
+    # first action's mean would be another (checked on samples: a second rollout costs a compile)
+    free = NumpyPolicy("linear", 2, 1, (1,), spec.policy_index, U_MAX, policy.export(params), squash="sin_clip")
+    x0 = np.random.default_rng(43).multivariate_normal(m0, s0, size=100_000)
+    assert abs(free(x0).mean() - traj["action_mean"][0]) > 0.3
 
 
 def test_policy_bounds_must_match_the_policy_inputs() -> None:
