@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -68,7 +69,7 @@ def test_a_closed_loop_with_a_bounded_input_matches_monte_carlo() -> None:
     act = NumpyPolicy("linear", 2, 1, (1,), spec.policy_index, U_MAX, policy.export(params), squash="sin_clip",
                       input_bounds=spec.policy_bounds)
     rng = np.random.default_rng(42)
-    x = rng.multivariate_normal(m0, s0, size=100_000)
+    x0 = x = rng.multivariate_normal(m0, s0, size=100_000)
     for t in range(4):
         u = act(x)
         if t == 0:  # the action's moments at the Gaussian start: one moment-matched stage each
@@ -82,8 +83,7 @@ def test_a_closed_loop_with_a_bounded_input_matches_monte_carlo() -> None:
         np.testing.assert_allclose(traj["state_cov"][t], np.cov(x.T), atol=0.1 * sd.max() ** 2)
     # the bound is what the loop sees: without it the same gains act on x0 = 0.8 in full, and the
     # first action's mean would be another (checked on samples: a second rollout costs a compile)
-    free = NumpyPolicy("linear", 2, 1, (1,), spec.policy_index, U_MAX, policy.export(params), squash="sin_clip")
-    x0 = np.random.default_rng(43).multivariate_normal(m0, s0, size=100_000)
+    free = dataclasses.replace(act, input_bounds=())
     assert abs(free(x0).mean() - traj["action_mean"][0]) > 0.3
 
 
