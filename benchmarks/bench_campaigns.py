@@ -180,6 +180,13 @@ def main() -> None:
         print(f"{'':>9} {'':>15} best / PID per seed: "
               f"{', '.join('-' if x is None else f'{x:.2f}' for x in ratios)}; below the PID on "
               f"{sum(x is not None and x < 1.0 for x in ratios)}/{len(rows)}; median {spread(ratios)}")
+        if any((r.get("pid") or {}).get("cross_rmse_m") is not None for r in rows):  # path: where the error lies
+            def parts(m: dict | None) -> str:
+                vals = [(m or {}).get(f"{k}_rmse_m") for k in ("along", "cross", "vertical")]
+                return "-" if None in vals else "/".join(f"{v:.2f}" for v in vals)
+            print(f"{'':>9} {'':>15} along/cross/vertical RMSE per seed, PID: "
+                  f"{', '.join(parts(r.get('pid')) for r in rows)}; PILCO best: "
+                  f"{', '.join(parts(r.get('pilco_best')) for r in rows)}")
         if metric == "arrival_time_s":
             floor = physical_minimum_s(name, top_speed_m_s())
             print(f"{'':>9} {'':>15} physical minimum {floor:.1f} s (the course straight, at the top speed "

@@ -154,13 +154,18 @@ class LosReference:
     e_theta: float
 
     def errors(self) -> dict[str, float]:
-        """The policy-state errors by name (``e_mu``, ``e_upsilon``, ``e_chi``, ``e_psi``, ``e_theta``)."""
+        """The policy-state errors by name: the LOS angle and speed errors (``e_mu``, ``e_upsilon``,
+        ``e_chi``, ``e_psi``, ``e_theta``) and the position from the path point in its frame
+        (``x_e``, ``y_e``, ``z_e``), what the path task's metric measures."""
         return {
             "e_mu": self.e_mu,
             "e_upsilon": self.e_upsilon,
             "e_chi": self.e_chi,
             "e_psi": self.e_psi,
             "e_theta": self.e_theta,
+            "x_e": self.x_e,
+            "y_e": self.y_e,
+            "z_e": self.z_e,
         }
 
 

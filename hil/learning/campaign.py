@@ -228,6 +228,12 @@ class Campaign:
         for more, more_infos in parts:
             data = tuple(np.concatenate([a, b]) for a, b in zip(data, more))  # type: ignore[assignment]
             infos += more_infos
+        cruise = None
+        if self.recipe.cruise_start and pid_log.exists():
+            # The PID baseline past one training horizon: the regime the test flies after the
+            # learning dive's window, which a rollout from the start alone never scores.
+            (pid_states, _, _), _ = run_dataset([pid_log], self.spec)
+            cruise = pid_states[self.spec.horizon:]
         start_from = warm_start_iteration(self.state.episodes, self.state.trainings, self.recipe.warm_start, iteration)
         previous = _or_latest(self.state.root / "policies" / f"params-{start_from:03d}.npz")
         previous_gp = _or_latest(self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz")
@@ -246,7 +252,7 @@ class Campaign:
                 previous_params=load_params(previous) if previous.exists() else None,
                 previous_hyper=load_hyper(previous_gp) if previous_gp.exists() else None,
                 obs_noise=measurement_noise(infos) if self.recipe.policy_noise else None, imitate=imitate,
-                held_out=held_out,
+                held_out=held_out, cruise=cruise,
             )  # fmt: skip
         except NumericalError as exc:
             # A numerical failure loses nothing: it is recorded as a refused training (no policy),

@@ -119,10 +119,11 @@ class HeldOutDive:
 def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray, recipe: Recipe, *, seed: int,
                  n_centres: int = 10, limits: list[BreachLimit] | None = None, limit_weight: float = 0.0,
                  time_budget_s: float | None = None, obs_noise: np.ndarray | None = None,
-                 gp_restarts: int = 1) -> PilcoConfig:
+                 gp_restarts: int = 1, extra_starts: tuple[tuple[np.ndarray, np.ndarray], ...] = ()) -> PilcoConfig:
     """The PILCO settings for a scenario (sparse above the scenario's limit; limits penalised if weighted;
     ``obs_noise``: (D,) variance of the noise on the state the policy acts on; ``gp_restarts``: 0 when
-    the fit starts from the previous hyperparameters, already a good basin)."""
+    the fit starts from the previous hyperparameters, already a good basin; ``extra_starts``: further
+    start distributions the policy search averages over, ``PilcoConfig.extra_starts``)."""
     cost = training_cost(spec)
     return PilcoConfig(
         state_dim=spec.state_dim, action_dim=spec.action_dim, horizon=spec.horizon,
@@ -132,7 +133,7 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         policy_inputs=spec.policy_inputs, integrators=spec.integrators, policy_bounds=spec.policy_bounds, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres,
         policy_maxiter=recipe.policy_iterations, seed=seed,
         policy_time_budget=time_budget_s, policy_restarts=POLICY_RESTARTS, linear_bias_limit=spec.bias_limit,
-        obs_noise=obs_noise, noise_gain_limit=NOISE_GAIN_LIMIT, policy_squash=spec.policy_squash,
+        obs_noise=obs_noise, extra_starts=extra_starts, noise_gain_limit=NOISE_GAIN_LIMIT, policy_squash=spec.policy_squash,
         linear_mask=None if spec.policy_mask is None else np.array(spec.policy_mask, bool),
         revive_saturated=recipe.revive_saturated,
         gp=GPFitConfig(restarts=gp_restarts, sparse_threshold=spec.sparse_limit, n_inducing=min(spec.n_inducing, spec.sparse_limit), seed=seed),
@@ -186,6 +187,7 @@ def train_policy(
     obs_noise: np.ndarray | None = None,
     imitate: tuple[np.ndarray, np.ndarray] | None = None,
     held_out: tuple[HeldOutDive, ...] = (),
+    cruise: np.ndarray | None = None,
 ) -> tuple[PilcoLearner, TrainReport]:
     """Fit the GP on all transitions, optimise the policy (warm start), predict cost and breach risk.
 
@@ -204,6 +206,8 @@ def train_policy(
     along the whole predicted rollout (``PilcoConfig.revive_saturated``).
     ``held_out``: flown policy dives whose cost the fitted model predicts without their transitions
     (``TrainReport.calibration``); one that fails numerically is left out with a note.
+    ``cruise``: (N, D) states of a regime past the training horizon (``recipe.cruise_start``): the
+    policy search also scores a rollout from their mean and covariance (``PilcoConfig.extra_starts``).
 
     Raises:
         DatasetError, NumericalError: from the PILCO library (too little data, numerical failure).
@@ -212,25 +216,28 @@ def train_policy(
     with threadpool_limits(limits=1, user_api="blas"):
         return _train_policy(spec, data, starts, recipe, seed=seed, previous_params=previous_params,
                              previous_hyper=previous_hyper, obs_noise=obs_noise, imitate=imitate,
-                             held_out=held_out)
+                             held_out=held_out, cruise=cruise)
 
 
 def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.ndarray], starts: np.ndarray,
                   recipe: Recipe, *, seed: int, previous_params: dict[str, np.ndarray] | None,
                   previous_hyper: GPHyperparameters | None, obs_noise: np.ndarray | None,
                   imitate: tuple[np.ndarray, np.ndarray] | None,
-                  held_out: tuple[HeldOutDive, ...]) -> tuple[PilcoLearner, TrainReport]:
+                  held_out: tuple[HeldOutDive, ...], cruise: np.ndarray | None) -> tuple[PilcoLearner, TrainReport]:
     t_start = time.perf_counter()
     x, u, x_next = data
     notes: list[str] = []
     mean0, cov0 = initial_distribution(starts)
+    extra = (initial_distribution(cruise),) if cruise is not None and len(cruise) > 1 else ()
+    if extra:
+        notes.append(f"policy scored from the start and from {len(cruise)} cruise states past the horizon")
     budget = recipe.policy_seconds or None
     limits = spec.breach_limits(recipe.learn_pitch_limit_deg)
     breach_threshold, limit_penalty = recipe.breach_threshold, recipe.limit_penalty
     warm = previous_hyper is not None and previous_hyper.lengthscales.shape == (spec.state_dim, spec.state_dim + spec.action_dim)
     learner = PilcoLearner(pilco_config(spec, mean0, cov0, recipe, seed=seed, limits=limits,
                                         limit_weight=limit_penalty, time_budget_s=budget, obs_noise=obs_noise,
-                                        gp_restarts=0 if warm else 1))
+                                        gp_restarts=0 if warm else 1, extra_starts=extra))
     full = Dataset(spec.state_dim, spec.action_dim)
     full.add_transitions(x, u, x_next)
     learner.dataset = full
@@ -283,7 +290,7 @@ def _train_policy(spec: LearningSpec, data: tuple[np.ndarray, np.ndarray, np.nda
                      f"of leaving the limits weighted {weight:g} per step")
         penalised_recipe = dataclasses.replace(recipe, revive_saturated=False)  # the revive ran already
         penalised_learner = PilcoLearner(pilco_config(spec, mean0, cov0, penalised_recipe, seed=seed, limits=limits,
-                                                      limit_weight=weight, obs_noise=obs_noise,
+                                                      limit_weight=weight, obs_noise=obs_noise, extra_starts=extra,
                                                       time_budget_s=None if budget is None else
                                                       max(MIN_PENALISED_BUDGET_S, budget - (res.seconds - res.compile_seconds))),
                                                       full)

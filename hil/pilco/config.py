@@ -63,6 +63,9 @@ class PilcoConfig:
         obs_noise: (D,) variance of the measurement noise on the state the policy acts on, for the
             rollout's policy step (None: the policy sees the state itself). A model trained on
             smoothed data never sees this noise; without it, gains on noisy inputs look free.
+        extra_starts: further (mean (D,), cov (D, D)) start distributions whose returns the policy
+            search averages with the start's (``hil.pilco.optimise.loop_arrays``): a horizon from
+            the start alone scores nothing of a regime it never reaches.
         noise_gain_limit: with ``obs_noise`` and ``linear_gain_limit``, also bound each linear gain so
             that one std of its input's noise moves the pre-squash output at most this much, rad (None:
             off). Even with the noise in the rollouts, fins swinging on noise cost the model little
@@ -109,6 +112,7 @@ class PilcoConfig:
     plateau_widths: tuple[float, ...] = (4.0,)
     model_capacity: int | None = None
     obs_noise: Any = None
+    extra_starts: tuple[tuple[Any, Any], ...] = ()
     noise_gain_limit: float | None = None
     linear_mask: Any = None
     revive_saturated: bool = False

@@ -72,6 +72,7 @@ class PilcoLearner:
             tuple(config.state_limits),
             config.limit_weight,
             None if config.obs_noise is None else np.asarray(config.obs_noise, float),
+            tuple((np.asarray(m, float), np.asarray(c, float)) for m, c in config.extra_starts),
         )
         self.dataset = dataset if dataset is not None else Dataset(config.state_dim, config.action_dim)
         if (self.dataset.state_dim, self.dataset.action_dim) != (config.state_dim, config.action_dim):

@@ -25,9 +25,19 @@ from hil.pilco.propagate import (
 
 
 def _flat_return(flat: Any, post: GPPosterior, arr: LoopArrays, *, policy: Policy, spec: RolloutSpec) -> Any:
-    """The expected return and, as the auxiliary output, the trajectory it sums."""
-    traj = trajectory(policy, spec, policy.unflatten(flat), post, arr)
-    return summed_return(traj, spec, arr), traj
+    """The expected return and, as the auxiliary output, the trajectory it sums (from the first
+    start). With further starts (``arr.extra_means``) the return is the mean over all starts'."""
+    params = policy.unflatten(flat)
+    traj = trajectory(policy, spec, params, post, arr)
+    value = summed_return(traj, spec, arr)
+    if arr.extra_means is not None:
+        def from_start(mean: Any, cov: Any) -> Any:
+            one = arr._replace(init_mean=mean, init_cov=cov, extra_means=None, extra_covs=None)
+            return summed_return(trajectory(policy, spec, params, post, one), spec, one)
+
+        extra = jax.vmap(from_start)(arr.extra_means, arr.extra_covs)
+        value = (value + jnp.sum(extra)) / (1 + arr.extra_means.shape[0])
+    return value, traj
 
 
 # Module-level jit: the cache key is (policy, spec, array shapes), so a new model with the same
@@ -125,6 +135,7 @@ def loop_arrays(
     state_limits: tuple[tuple[int, float, float], ...] = (),
     limit_weight: float = 0.0,
     obs_noise: np.ndarray | None = None,
+    extra_starts: tuple[tuple[np.ndarray, np.ndarray], ...] = (),
 ) -> LoopArrays:
     """Validate shapes and the initial covariance, and convert to JAX arrays.
 
@@ -134,6 +145,9 @@ def loop_arrays(
     ``state_limits``: (state index, low, high) boxes whose predicted probability of being left is
     added to the return with ``limit_weight`` per step (a soft constraint; +-inf for one-sided).
     ``obs_noise``: (D,) variance of the measurement noise on the state the policy sees (None: 0).
+    ``extra_starts``: further (mean (D,), cov (D, D)) start distributions; the policy search then
+    optimises the mean of the returns from every start, e.g. a regime the first start's horizon
+    never reaches. Predictions (and so the predicted cost and breach) stay the first start's.
 
     Raises:
         ConfigError: a shape does not match the spec.
@@ -165,7 +179,15 @@ def loop_arrays(
     if noise.shape != (d,) or not np.all(np.isfinite(noise) & (noise >= 0)):
         raise ConfigError(f"obs_noise must be {d} finite variances >= 0, got {noise}")
     arrays = (u_max, init_mean, cov, cost_target, stack, low, high, limit_weight, noise, 0.0)
-    return LoopArrays(*(jnp.asarray(a, dtype=jnp.float64) for a in arrays))
+    out = LoopArrays(*(jnp.asarray(a, dtype=jnp.float64) for a in arrays))
+    if not extra_starts:
+        return out
+    for k, (m, c) in enumerate(extra_starts):
+        if np.shape(m) != (d,) or np.shape(c) != (d, d):
+            raise ConfigError(f"extra start {k} has shapes {np.shape(m)} and {np.shape(c)}, expected ({d},) and ({d}, {d})")
+    covs = [check_pd_np(c, what=f"extra start {k}'s covariance") for k, (_, c) in enumerate(extra_starts)]
+    return out._replace(extra_means=jnp.asarray(np.array([m for m, _ in extra_starts], float)),
+                        extra_covs=jnp.asarray(np.array(covs, float)))
 
 
 def _check_model(post: GPPosterior, spec: RolloutSpec) -> None:

@@ -151,7 +151,9 @@ class LoopArrays(NamedTuple):
     width of the cost's scale mixture (n, Dz, Dz),
     state limits (D,) and their weight, the variance of the policy's measurement noise (D,), and a
     variance (scalar) added to every predicted state covariance (0; a retry after a non-finite return
-    raises it, see :func:`with_cov_jitter`)."""
+    raises it, see :func:`with_cov_jitter`), and optionally further start distributions, means
+    (K, D) and covs (K, D, D), whose returns the policy search averages with the first's
+    (:func:`hil.pilco.optimise.loop_arrays`; None: the first start only)."""
 
     u_max: Any
     init_mean: Any
@@ -163,6 +165,8 @@ class LoopArrays(NamedTuple):
     limit_weight: Any
     obs_noise: Any
     cov_jitter: Any = 0.0
+    extra_means: Any = None
+    extra_covs: Any = None
 
 
 OPEN_LIMIT = 1e9

@@ -50,6 +50,9 @@ class Recipe:
     revive_saturated: bool = knob(
         False, "Before each policy optimisation, redraw a (clipped-sine linear) action saturated on one side "
         "along the whole predicted rollout, where it gets no gradient.")
+    cruise_start: bool = knob(
+        False, "Optimise each policy from a second start as well: the states of the PID baseline's test dive "
+        "after one training horizon, a regime the learning dive's horizon never reaches.")
     policy_noise: bool = knob(
         True, "The predicted rollouts give the policy the measurement noise measured in the logs, so that gains "
         "on noisy inputs cost what they cost in flight.")

@@ -42,3 +42,6 @@ def test_path_los_pid_reports_rmse(tmp_path: Path, navigation: str) -> None:
     assert ep.metadata["navigation"] == navigation
     assert ep.results["outcome"] == "timed_out" and not ep.results["aborted"]
     assert 0.3 < ep.results["rmse_m"] < 2.5, "of the order of the paper's 1.214 m"
+    parts = [ep.results[f"{k}_rmse_m"] for k in ("along", "cross", "vertical")]
+    assert sum(p**2 for p in parts) == pytest.approx(ep.results["rmse_m"] ** 2, rel=1e-9)
+    assert min(parts) > 0.0

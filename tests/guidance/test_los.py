@@ -115,6 +115,19 @@ def test_speed_law_makes_the_lyapunov_derivative_non_positive(
     assert v_dot <= 1e-12
 
 
+def test_errors_name_the_position_from_the_path_point() -> None:
+    # The policy state may name x_e, y_e, z_e: their norm is the distance the path metric averages.
+    timed = paper_helix()
+    t = 21.0
+    p = np.asarray(timed.position(t)) + np.array([1.0, -2.0, 0.5])
+    state = NavState(p[0], p[1], p[2], 0.0, 0.0, 1.0, 0.9, 0, 0, 0, 0, 0)
+    errors = LosPathTracking(timed, LosGains()).update(t, state).errors()
+    assert {"e_mu", "e_upsilon", "e_chi", "e_psi", "e_theta", "x_e", "y_e", "z_e"} == set(errors)
+    dist = math.sqrt(errors["x_e"] ** 2 + errors["y_e"] ** 2 + errors["z_e"] ** 2)
+    assert dist == pytest.approx(math.sqrt(1.0 + 4.0 + 0.25), rel=1e-9)
+    assert errors["y_e"] != 0.0 and errors["z_e"] != 0.0
+
+
 def test_tracking_speed_is_clipped() -> None:
     timed = TimedPath(StraightLine((0, 0, 0), (1, 0, 0)), LinearRamp(2.0))
     behind = NavState(-100.0, 0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 0)

@@ -172,14 +172,19 @@ def test_the_scenario_file_sets_the_campaign_recipe_and_the_command_line_overrid
     scenario.write_text(re.sub(r"(?m)^duration_s = [0-9.]+", "duration_s = 4.0", text, count=1))
     assert load_scenario(str(scenario)).training.duration_s == 4.0
     run = tmp_path / "run"
-    _campaign(scenario, run, 2, "--policy-init", "pid")
+    _campaign(scenario, run, 2, "--policy-init", "pid", "--cruise-start")
     doc = json.loads((run / "campaign.json").read_text())
     assert [e["controller"] for e in doc["episodes"]] == ["pid-perturbed", "policy"]
-    assert {k: doc["settings"]["recipe"][k] for k in ("exploration", "limit_penalty", "warm_start", "policy_init")} == {
-        "exploration": "pid", "limit_penalty": 1.0, "warm_start": "best", "policy_init": "pid"}
+    assert {k: doc["settings"]["recipe"][k] for k in ("exploration", "limit_penalty", "warm_start", "policy_init",
+                                                       "cruise_start")} == {
+        "exploration": "pid", "limit_penalty": 1.0, "warm_start": "best", "policy_init": "pid", "cruise_start": True}
     assert read_episode(run / doc["episodes"][0]["log"]).metadata["controller"] == "pid-perturbed"
     report = json.loads((run / "reports" / "train-001.json").read_text())
     assert any("least-squares fit of 40 demonstrated actions" in n for n in report["notes"]), report["notes"]
+    # --cruise-start: the search also scores the PID baseline's states past the 4 s (20-step) window.
+    pid_ticks = read_episode(run / "tests" / "pid.mcap").controller_internals["t_s"].size
+    cruise = [int(m.group(1)) for n in report["notes"] if (m := re.search(r"from (\d+) cruise states", n))]
+    assert cruise and pid_ticks - 25 <= cruise[0] + 20 <= pid_ticks, (cruise, pid_ticks)
     # The command line wins over the file.
     other = tmp_path / "other"
     _campaign(scenario, other, 1, "--explore", "random", "--limit-penalty", "3")

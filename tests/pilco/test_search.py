@@ -12,7 +12,7 @@ import pytest
 import hil.pilco.learner as learner_mod
 import hil.pilco.search as search_mod
 from hil.pilco._jax import CACHE_ENV, compilation_cache_dir
-from hil.pilco.errors import NonFiniteError, NotPositiveDefiniteError
+from hil.pilco.errors import ConfigError, NonFiniteError, NotPositiveDefiniteError
 from hil.pilco.learner import PilcoLearner
 from hil.pilco.optimise import evaluate_policy, screen_returns
 
@@ -194,6 +194,30 @@ def test_screening_in_one_batch_equals_single_evaluations() -> None:
     single = [evaluate_policy(learner.policy, p, learner._posterior(), learner.spec, learner.arrays)[0] for p in cands]
     np.testing.assert_allclose(batch, single, rtol=1e-9)
     assert len(set(np.round(batch, 6))) == len(cands), "the candidates differ"
+
+
+def test_further_starts_make_the_return_the_mean_over_every_start() -> None:
+    ds = _random_dataset(PointMass(1), 2, 30)
+    far = (np.array([1.5, 0.3]), 0.1**2 * np.eye(2))
+    one = PilcoLearner(_config(), dataset=ds)
+    both = PilcoLearner(_config(extra_starts=(far,)), dataset=ds)
+    at_far = PilcoLearner(replace(_config(), init_mean=far[0], init_cov=far[1]), dataset=ds)
+    model = one.fit_model()
+    for lr in (both, at_far):
+        lr.model, lr.params = model, one.params
+    value = {k: evaluate_policy(lr.policy, one.params, lr._posterior(), lr.spec, lr.arrays)[0]
+             for k, lr in (("one", one), ("both", both), ("far", at_far))}
+    assert value["both"] == pytest.approx(0.5 * (value["one"] + value["far"]), rel=1e-9)
+    assert abs(value["far"] - value["one"]) > 0.1, "the two starts cost differently"
+    # the prediction (and so the predicted cost and the breach check) stays the first start's
+    np.testing.assert_allclose(both.predict()["state_mean"], one.predict()["state_mean"], rtol=1e-9)
+
+
+def test_a_further_start_has_its_shapes_checked() -> None:
+    with pytest.raises(ConfigError, match="extra start 0"):
+        PilcoLearner(_config(extra_starts=((np.zeros(3), np.eye(3)),)))
+    with pytest.raises(NotPositiveDefiniteError, match="extra start 0"):
+        PilcoLearner(_config(extra_starts=((np.zeros(2), -np.eye(2)),)))
 
 
 def test_a_non_finite_return_is_retried_with_jitter_and_counted(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -11,7 +11,7 @@ from hil.control.base import Controller
 from hil.control.los_pid import LosAutopilotPid, LosPid
 from hil.episode.states import EpisodeResult
 from hil.guidance.errors import GuidanceError
-from hil.guidance.los import LosGains, LosPathTracking
+from hil.guidance.los import LosGains, LosPathTracking, path_angles, path_errors
 from hil.guidance.paths import Helix, LinearRamp, TimedPath
 from hil.scenario._reader import Section
 from hil.scenario.kinds.base import TaskKind, autopilot, loop
@@ -38,7 +38,7 @@ class PathTask(TaskKind):
     """Track a point moving along the path; no targets, the dive runs the path's duration."""
 
     name = "path"
-    guidance_states = ("e_mu", "e_upsilon", "e_chi", "e_psi", "e_theta")
+    guidance_states = ("e_mu", "e_upsilon", "e_chi", "e_psi", "e_theta", "x_e", "y_e", "z_e")
     required_loops = ("speed", "elevation", "azimuth")
     controllers = ("pid", "pid-autopilot")
     metric = "rmse_m"
@@ -93,14 +93,18 @@ class PathTask(TaskKind):
                       sc.controller.feedforward, sc.controller.actuators, sc.dt_s)
 
     def metrics(self, sc: Scenario, result: EpisodeResult) -> dict[str, Any]:
-        """Deepest point and the RMSE of the position from the moving path point."""
+        """Deepest point, the RMSE of the position from the moving path point, and its along-,
+        cross- and vertical-track parts (in the path's frame at that point; their squares sum to
+        the RMSE's)."""
         traj = np.asarray(result.trajectory, dtype=float)
         out: dict[str, Any] = {"max_depth_m": float(traj[:, 3].max()) if traj.size else None, "rmse_m": None}
         if traj.size:
             path = sc.course.timed_path()
-            ref = np.array([path.position(float(t)) for t in traj[:, 0]])
-            err = np.linalg.norm(traj[:, 1:4] - ref, axis=1)
-            out["rmse_m"] = float(np.sqrt(np.mean(err**2)))
+            parts = np.array([path_errors(p, path.position(float(t)), *path_angles(path.velocity(float(t))))
+                              for t, p in zip(traj[:, 0], traj[:, 1:4])])
+            out["rmse_m"] = float(np.sqrt(np.mean(np.sum(parts**2, axis=1))))
+            for name, col in zip(("along", "cross", "vertical"), parts.T):
+                out[f"{name}_rmse_m"] = float(np.sqrt(np.mean(col**2)))
         return out
 
     def success(self, metrics: dict[str, Any], result: EpisodeResult, baseline: dict[str, Any] | None) -> bool:
