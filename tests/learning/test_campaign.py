@@ -163,6 +163,32 @@ def test_a_training_that_fails_numerically_explores_instead_and_the_next_starts_
     assert summary["episodes"][3]["policy_hash"] == trainings[2]["policy_hash"]
 
 
+def test_cruise_start_hands_the_training_the_pid_baselines_states_past_the_window(
+        tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    # The training itself is the library's (tests/pilco/test_search.py); here only what the
+    # campaign hands it, so the stand-in fails numerically and the campaign explores instead.
+    import hil.learning.campaign as campaign_module
+    from hil.pilco.errors import NonFiniteError
+
+    seen = []
+
+    def record(*args, **kwargs):  # type: ignore[no-untyped-def]
+        seen.append(kwargs.get("cruise"))
+        raise NonFiniteError("stand-in training")
+
+    monkeypatch.setattr(campaign_module, "train_policy", record)
+    scenario, run = _short_waypoint(tmp_path), tmp_path / "run"
+    _campaign(scenario, run, 2, "--cruise-start")
+    _campaign(scenario, tmp_path / "off", 2)
+    assert len(seen) == 2 and seen[1] is None, "off unless asked for"
+    pid = read_episode(run / "tests" / "pid.mcap")
+    horizon = 20  # the 4 s window at 5 Hz
+    cruise = seen[0]
+    assert cruise is not None and cruise.ndim == 2
+    # every PID tick past the window, less the few the dataset drops at the ends
+    assert pid.controller_internals["t_s"].size - horizon - 3 <= len(cruise) <= pid.controller_internals["t_s"].size - horizon
+
+
 def test_the_scenario_file_sets_the_campaign_recipe_and_the_command_line_overrides_it(tmp_path: Path) -> None:
     # The shipped depth file explores with the PID perturbed, penalises breaches by 1 and warm-starts
     # from the best policy; --policy-init pid (not in the file) starts the first policy from a fit of
@@ -172,19 +198,14 @@ def test_the_scenario_file_sets_the_campaign_recipe_and_the_command_line_overrid
     scenario.write_text(re.sub(r"(?m)^duration_s = [0-9.]+", "duration_s = 4.0", text, count=1))
     assert load_scenario(str(scenario)).training.duration_s == 4.0
     run = tmp_path / "run"
-    _campaign(scenario, run, 2, "--policy-init", "pid", "--cruise-start")
+    _campaign(scenario, run, 2, "--policy-init", "pid")
     doc = json.loads((run / "campaign.json").read_text())
     assert [e["controller"] for e in doc["episodes"]] == ["pid-perturbed", "policy"]
-    assert {k: doc["settings"]["recipe"][k] for k in ("exploration", "limit_penalty", "warm_start", "policy_init",
-                                                       "cruise_start")} == {
-        "exploration": "pid", "limit_penalty": 1.0, "warm_start": "best", "policy_init": "pid", "cruise_start": True}
+    assert {k: doc["settings"]["recipe"][k] for k in ("exploration", "limit_penalty", "warm_start", "policy_init")} == {
+        "exploration": "pid", "limit_penalty": 1.0, "warm_start": "best", "policy_init": "pid"}
     assert read_episode(run / doc["episodes"][0]["log"]).metadata["controller"] == "pid-perturbed"
     report = json.loads((run / "reports" / "train-001.json").read_text())
     assert any("least-squares fit of 40 demonstrated actions" in n for n in report["notes"]), report["notes"]
-    # --cruise-start: the search also scores the PID baseline's states past the 4 s (20-step) window.
-    pid_ticks = read_episode(run / "tests" / "pid.mcap").controller_internals["t_s"].size
-    cruise = [int(m.group(1)) for n in report["notes"] if (m := re.search(r"from (\d+) cruise states", n))]
-    assert cruise and pid_ticks - 25 <= cruise[0] + 20 <= pid_ticks, (cruise, pid_ticks)
     # The command line wins over the file.
     other = tmp_path / "other"
     _campaign(scenario, other, 1, "--explore", "random", "--limit-penalty", "3")
