@@ -213,7 +213,10 @@ class Campaign:
         held_out = self._held_out(infos)
         starts = np.array([i.states[0] for i in infos if len(i.states)])
         pid_log = self.state.path("tests", "pid.mcap")
-        pid_head = run_dataset([pid_log], self.spec, head=PID_MODEL_HORIZONS * self.spec.horizon) if pid_log.exists() else None
+        # read once: the model learns from its head, the cruise start (if asked for) is its tail
+        pid_run = run_dataset([pid_log], self.spec) if pid_log.exists() else None
+        pid_head = None if pid_run is None else (
+            tuple(a[:PID_MODEL_HORIZONS * self.spec.horizon] for a in pid_run[0]), pid_run[1])
         # The learned policies' test dives are real transitions too, and the only ones from the
         # cruise regime (the training window starts slow): the dynamics model learns from them, a
         # training horizon's worth of each, so that they do not drown the learning dives.
@@ -229,11 +232,10 @@ class Campaign:
             data = tuple(np.concatenate([a, b]) for a, b in zip(data, more))  # type: ignore[assignment]
             infos += more_infos
         cruise = None
-        if self.recipe.cruise_start and pid_log.exists():
+        if self.recipe.cruise_start and pid_run is not None:
             # The PID baseline past one training horizon: the regime the test flies after the
             # learning dive's window, which a rollout from the start alone never scores.
-            (pid_states, _, _), _ = run_dataset([pid_log], self.spec)
-            cruise = pid_states[self.spec.horizon:]
+            cruise = pid_run[0][0][self.spec.horizon:]
         start_from = warm_start_iteration(self.state.episodes, self.state.trainings, self.recipe.warm_start, iteration)
         previous = _or_latest(self.state.root / "policies" / f"params-{start_from:03d}.npz")
         previous_gp = _or_latest(self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz")

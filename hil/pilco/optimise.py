@@ -182,12 +182,13 @@ def loop_arrays(
     out = LoopArrays(*(jnp.asarray(a, dtype=jnp.float64) for a in arrays))
     if not extra_starts:
         return out
+    means, covs = [], []
     for k, (m, c) in enumerate(extra_starts):
         if np.shape(m) != (d,) or np.shape(c) != (d, d):
             raise ConfigError(f"extra start {k} has shapes {np.shape(m)} and {np.shape(c)}, expected ({d},) and ({d}, {d})")
-    covs = [check_pd_np(c, what=f"extra start {k}'s covariance") for k, (_, c) in enumerate(extra_starts)]
-    return out._replace(extra_means=jnp.asarray(np.array([m for m, _ in extra_starts], float)),
-                        extra_covs=jnp.asarray(np.array(covs, float)))
+        means.append(m)
+        covs.append(check_pd_np(c, what=f"extra start {k}'s covariance"))
+    return out._replace(extra_means=jnp.asarray(np.array(means, float)), extra_covs=jnp.asarray(np.array(covs, float)))
 
 
 def _check_model(post: GPPosterior, spec: RolloutSpec) -> None:
