@@ -1,10 +1,14 @@
 """The O(n^2) kernel of moment matching, with hand-written gradients.
 
-``Q_ij = exp(qa_i + qb_j + za_i . zb_j)`` is the one n x m intermediate. Autodiff of the plain
-expression would keep (or remat) several of them per pair and per rollout step; here the backward
-pass needs Q alone. Up to :data:`STORE_LIMIT` entries Q itself is the residual (the backward pass
-is then matmuls only); above it, the residuals are O(n D) and the backward pass rebuilds Q (one more
-exp and matmul), so memory stays bounded for large support sets and long horizons.
+``Q_ij = exp(qa_i + qb_j + za_i . (xb_j - mb))`` is the one n x m intermediate: in moment matching
+``xb - mb`` is a support point's offset from the input mean, ``xb`` fixed by the model and ``mb``
+the mean, so only the mean carries the second factor's gradient. Each function returns a scalar,
+so its gradient is the incoming cotangent times a fixed set of reductions of Q. The differentiated
+forward pass computes those the mean and the covariance need while Q is at hand (one n x m x D
+contraction besides Q's own) and keeps them, O((n + m) D), as the residuals. The cotangents of
+``xb`` and of the weight matrix need Q again: the backward pass rebuilds it, and when nothing
+differentiates them (a policy search: they belong to the dynamics model) the compiler drops that
+work as unused.
 """
 
 from __future__ import annotations
@@ -14,49 +18,36 @@ from typing import Any
 from hil.pilco._jax import jax, jnp
 
 
-#: Largest n * m whose Q is kept for the backward pass (8 bytes an entry, per pair and rollout step).
-#: Beyond about 100 x 100 the stored Qs of a whole rollout outgrow the caches, and writing them out
-#: and reading them back costs more than the exp and matmul that rebuild them.
-STORE_LIMIT = 10_000
-
-
-def _q(qa: Any, qb: Any, za: Any, zb: Any) -> Any:
-    return jnp.exp(qa[:, None] + qb[None, :] + za @ zb.T)
-
-
-def _stored(qa: Any, qb: Any) -> bool:
-    return int(qa.shape[0]) * int(qb.shape[0]) <= STORE_LIMIT
+def _q(qa: Any, qb: Any, za: Any, xb: Any, mb: Any) -> Any:
+    return jnp.exp(qa[:, None] + qb[None, :] + za @ (xb - mb).T)
 
 
 @jax.custom_vjp
-def bilinear_gauss(ba: Any, bb: Any, qa: Any, qb: Any, za: Any, zb: Any) -> Any:
-    """``ba^T Q bb`` for ba (n,), bb (m,), qa (n,), qb (m,), za (n, D), zb (m, D)."""
-    return ba @ _q(qa, qb, za, zb) @ bb
+def bilinear_gauss(ba: Any, bb: Any, qa: Any, qb: Any, za: Any, xb: Any, mb: Any) -> Any:
+    """``ba^T Q bb`` for ba (n,), bb (m,), qa (n,), qb (m,), za (n, D), xb (m, D), mb (D,)."""
+    return ba @ _q(qa, qb, za, xb, mb) @ bb
 
 
-def _bilinear_fwd(ba: Any, bb: Any, qa: Any, qb: Any, za: Any, zb: Any) -> tuple[Any, Any]:
-    q = _q(qa, qb, za, zb)
-    if _stored(qa, qb):
-        return ba @ q @ bb, (ba, bb, za, zb, q)
-    return ba @ q @ bb, (ba, bb, qa, qb, za, zb)
+def _bilinear_fwd(ba: Any, bb: Any, qa: Any, qb: Any, za: Any, xb: Any, mb: Any) -> tuple[Any, Any]:
+    q = _q(qa, qb, za, xb, mb)
+    right = q @ jnp.concatenate([bb[:, None], bb[:, None] * (xb - mb)], 1)  # (n, 1 + D): Q bb, Q (bb * zb)
+    qt_ba = ba @ q
+    return ba @ right[:, 0], (ba, bb, right, qt_ba, qa, qb, za, xb, mb)
 
 
 def _bilinear_bwd(res: Any, g: Any) -> tuple[Any, ...]:
-    if len(res) == 5:  # Q stored
-        ba, bb, za, zb, q = res
-    else:
-        ba, bb, qa, qb, za, zb = res
-        q = _q(qa, qb, za, zb)
-    right = q @ jnp.concatenate([bb[:, None], bb[:, None] * zb], 1)  # (n, 1 + D)
-    left = q.T @ jnp.concatenate([ba[:, None], ba[:, None] * za], 1)  # (m, 1 + D)
+    ba, bb, right, qt_ba, qa, qb, za, xb, mb = res
+    q_bb = right[:, 0]
     gba, gbb = g * ba, g * bb
+    left = _q(qa, qb, za, xb, mb).T @ (ba[:, None] * za)  # for xb's cotangent alone
     return (
-        g * right[:, 0],
-        g * left[:, 0],
-        gba * right[:, 0],
-        gbb * left[:, 0],
+        g * q_bb,
+        g * qt_ba,
+        gba * q_bb,
+        gbb * qt_ba,
         gba[:, None] * right[:, 1:],
-        gbb[:, None] * left[:, 1:],
+        gbb[:, None] * left,
+        -za.T @ (gba * q_bb),
     )
 
 
@@ -64,26 +55,21 @@ bilinear_gauss.defvjp(_bilinear_fwd, _bilinear_bwd)
 
 
 @jax.custom_vjp
-def weighted_gauss(w: Any, qa: Any, qb: Any, za: Any, zb: Any) -> Any:
+def weighted_gauss(w: Any, qa: Any, qb: Any, za: Any, xb: Any, mb: Any) -> Any:
     """``sum_ij w_ij Q_ij`` for a weight matrix w (n, m)."""
-    return jnp.sum(w * _q(qa, qb, za, zb))
+    return jnp.sum(w * _q(qa, qb, za, xb, mb))
 
 
-def _weighted_fwd(w: Any, qa: Any, qb: Any, za: Any, zb: Any) -> tuple[Any, Any]:
-    q = _q(qa, qb, za, zb)
-    if _stored(qa, qb):
-        return jnp.sum(w * q), (w, za, zb, q)
-    return jnp.sum(w * q), (w, qa, qb, za, zb)
+def _weighted_fwd(w: Any, qa: Any, qb: Any, za: Any, xb: Any, mb: Any) -> tuple[Any, Any]:
+    wq = w * _q(qa, qb, za, xb, mb)
+    rows, cols = jnp.sum(wq, 1), jnp.sum(wq, 0)
+    return jnp.sum(rows), (rows, cols, wq @ (xb - mb), w, qa, qb, za, xb, mb)
 
 
 def _weighted_bwd(res: Any, g: Any) -> tuple[Any, ...]:
-    if len(res) == 4:  # Q stored
-        w, za, zb, q = res
-    else:
-        w, qa, qb, za, zb = res
-        q = _q(qa, qb, za, zb)
-    wq = g * w * q
-    return g * q, jnp.sum(wq, 1), jnp.sum(wq, 0), wq @ zb, wq.T @ za
+    rows, cols, wq_zb, w, qa, qb, za, xb, mb = res
+    q = _q(qa, qb, za, xb, mb)  # for the cotangents of w and xb alone
+    return g * q, g * rows, g * cols, g * wq_zb, g * ((w * q).T @ za), -g * (za.T @ rows)
 
 
 weighted_gauss.defvjp(_weighted_fwd, _weighted_bwd)

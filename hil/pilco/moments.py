@@ -57,7 +57,10 @@ def gp_moments(post: GPPosterior, m: Any, s: Any, *, latent_variance: bool = Tru
 
     mean, c_t = jax.vmap(mean_one)(iell, beta, sf2)
 
-    ii = nu[None] * (iell**2)[:, None, :]  # (E, n, D): Lambda_a^-1 nu_i
+    # (E, n, D): Lambda_a^-1 nu_i as Lambda_a^-1 x_i - Lambda_a^-1 m, the form the kernels take
+    # (the first part fixed by the model, so that the mean alone carries the gradient)
+    xs, ms = x[None] * (iell**2)[:, None, :], m[None] * iell**2
+    ii = xs - ms[:, None, :]
     logk = jnp.log(sf2)[:, None] - 0.5 * jnp.sum(nu[None] * ii, -1)  # (E, n): log k_a(x_i, m)
 
     def q_terms(il_a: Any, il_b: Any, ii_a: Any, ii_b: Any, lk_a: Any, lk_b: Any) -> tuple[Any, Any, Any]:
@@ -73,27 +76,29 @@ def gp_moments(post: GPPosterior, m: Any, s: Any, *, latent_variance: bool = Tru
         qb = lk_b + 0.5 * jnp.sum(zb * ii_b, 1)
         return qa, qb, za
 
-    def diag_pair(il: Any, ii_a: Any, lk: Any, w: Any) -> Any:
+    def diag_pair(il: Any, ii_a: Any, xs_a: Any, ms_a: Any, lk: Any, w: Any) -> Any:
         qa, qb, za = q_terms(il, il, ii_a, ii_a, lk, lk)
         if latent_variance:  # w = beta beta^T - inv_k: E[f_a^2] and the trace term in one sum
-            return weighted_gauss(w, qa, qb, za, ii_a)
-        return bilinear_gauss(w, w, qa, qb, za, ii_a)
+            return weighted_gauss(w, qa, qb, za, xs_a, ms_a)
+        return bilinear_gauss(w, w, qa, qb, za, xs_a, ms_a)
 
     if latent_variance:
         w_diag = variance_weights(post) if weights is None else weights
     else:
         w_diag = beta
     # vmap over pairs: an unrolled loop ran 7 % faster but compiled 50 % slower
-    ee_d = jax.vmap(diag_pair)(iell, ii, logk, w_diag)
+    ee_d = jax.vmap(diag_pair)(iell, ii, xs, ms, logk, w_diag)
     cov = jnp.diag(ee_d)
     if e > 1:  # symmetric E^2 term: only the E(E-1)/2 pairs a < b are computed
         ia, ib = np.triu_indices(e, 1)
 
-        def off_pair(il_a: Any, il_b: Any, ii_a: Any, ii_b: Any, lk_a: Any, lk_b: Any, b_a: Any, b_b: Any) -> Any:
+        def off_pair(il_a: Any, il_b: Any, ii_a: Any, ii_b: Any, xs_b: Any, ms_b: Any, lk_a: Any, lk_b: Any,
+                     b_a: Any, b_b: Any) -> Any:
             qa, qb, za = q_terms(il_a, il_b, ii_a, ii_b, lk_a, lk_b)
-            return bilinear_gauss(b_a, b_b, qa, qb, za, ii_b)
+            return bilinear_gauss(b_a, b_b, qa, qb, za, xs_b, ms_b)
 
-        ee_o = jax.vmap(off_pair)(iell[ia], iell[ib], ii[ia], ii[ib], logk[ia], logk[ib], beta[ia], beta[ib])
+        ee_o = jax.vmap(off_pair)(iell[ia], iell[ib], ii[ia], ii[ib], xs[ib], ms[ib], logk[ia], logk[ib], beta[ia],
+                                  beta[ib])
         cov = cov.at[ia, ib].set(ee_o).at[ib, ia].set(ee_o)
     cov = cov - jnp.outer(mean, mean)
     if latent_variance:
