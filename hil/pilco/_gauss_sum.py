@@ -18,28 +18,29 @@ from typing import Any
 from hil.pilco._jax import jax, jnp
 
 
-def _q(qa: Any, qb: Any, za: Any, xb: Any, mb: Any) -> Any:
-    return jnp.exp(qa[:, None] + qb[None, :] + za @ (xb - mb).T)
+def _q(qa: Any, qb: Any, za: Any, zb: Any) -> Any:
+    return jnp.exp(qa[:, None] + qb[None, :] + za @ zb.T)
 
 
 @jax.custom_vjp
 def bilinear_gauss(ba: Any, bb: Any, qa: Any, qb: Any, za: Any, xb: Any, mb: Any) -> Any:
     """``ba^T Q bb`` for ba (n,), bb (m,), qa (n,), qb (m,), za (n, D), xb (m, D), mb (D,)."""
-    return ba @ _q(qa, qb, za, xb, mb) @ bb
+    return ba @ _q(qa, qb, za, xb - mb) @ bb
 
 
 def _bilinear_fwd(ba: Any, bb: Any, qa: Any, qb: Any, za: Any, xb: Any, mb: Any) -> tuple[Any, Any]:
-    q = _q(qa, qb, za, xb, mb)
-    right = q @ jnp.concatenate([bb[:, None], bb[:, None] * (xb - mb)], 1)  # (n, 1 + D): Q bb, Q (bb * zb)
+    zb = xb - mb
+    q = _q(qa, qb, za, zb)
+    right = q @ jnp.concatenate([bb[:, None], bb[:, None] * zb], 1)  # (n, 1 + D): Q bb, Q (bb * zb)
     qt_ba = ba @ q
-    return ba @ right[:, 0], (ba, bb, right, qt_ba, qa, qb, za, xb, mb)
+    return ba @ right[:, 0], (ba, bb, right, qt_ba, qa, qb, za, zb)
 
 
 def _bilinear_bwd(res: Any, g: Any) -> tuple[Any, ...]:
-    ba, bb, right, qt_ba, qa, qb, za, xb, mb = res
+    ba, bb, right, qt_ba, qa, qb, za, zb = res
     q_bb = right[:, 0]
     gba, gbb = g * ba, g * bb
-    left = _q(qa, qb, za, xb, mb).T @ (ba[:, None] * za)  # for xb's cotangent alone
+    left = _q(qa, qb, za, zb).T @ (ba[:, None] * za)  # for xb's cotangent alone
     return (
         g * q_bb,
         g * qt_ba,
@@ -57,18 +58,19 @@ bilinear_gauss.defvjp(_bilinear_fwd, _bilinear_bwd)
 @jax.custom_vjp
 def weighted_gauss(w: Any, qa: Any, qb: Any, za: Any, xb: Any, mb: Any) -> Any:
     """``sum_ij w_ij Q_ij`` for a weight matrix w (n, m)."""
-    return jnp.sum(w * _q(qa, qb, za, xb, mb))
+    return jnp.sum(w * _q(qa, qb, za, xb - mb))
 
 
 def _weighted_fwd(w: Any, qa: Any, qb: Any, za: Any, xb: Any, mb: Any) -> tuple[Any, Any]:
-    wq = w * _q(qa, qb, za, xb, mb)
+    zb = xb - mb
+    wq = w * _q(qa, qb, za, zb)
     rows, cols = jnp.sum(wq, 1), jnp.sum(wq, 0)
-    return jnp.sum(rows), (rows, cols, wq @ (xb - mb), w, qa, qb, za, xb, mb)
+    return jnp.sum(rows), (rows, cols, wq @ zb, w, qa, qb, za, zb)
 
 
 def _weighted_bwd(res: Any, g: Any) -> tuple[Any, ...]:
-    rows, cols, wq_zb, w, qa, qb, za, xb, mb = res
-    q = _q(qa, qb, za, xb, mb)  # for the cotangents of w and xb alone
+    rows, cols, wq_zb, w, qa, qb, za, zb = res
+    q = _q(qa, qb, za, zb)  # for the cotangents of w and xb alone
     return g * q, g * rows, g * cols, g * wq_zb, g * ((w * q).T @ za), -g * (za.T @ rows)
 
 
