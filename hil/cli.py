@@ -7,6 +7,8 @@ them from :data:`COMMANDS` without importing any, so it answers at once.
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from typing import Any
 
 import click
@@ -66,6 +68,24 @@ class LazyGroup(click.Group):
 @click.version_option(package_name="mullaya-hil")
 def main() -> None:
     """MULLAYA hardware-in-the-loop bridge."""
+
+
+def entry() -> None:
+    """The ``hil`` console script: ``main`` in a process that runs on jemalloc where the system
+    has it (``hil.pilco._malloc.preload_env``), by executing itself again with it preloaded.
+
+    An allocator can only be chosen when a process starts; the re-execution is the same command
+    line in the same process id, so signals, exit codes and the terminal are the operator's own.
+    """
+    from hil.pilco._malloc import preload_env  # imports nothing heavy
+
+    extra = preload_env()
+    if extra and sys.argv and os.path.exists(sys.argv[0]):
+        try:
+            os.execve(sys.executable, [sys.executable, *sys.argv], {**os.environ, **extra})
+        except OSError:  # cannot execute again: go on with the allocator this process has
+            pass
+    main()
 
 
 if __name__ == "__main__":
