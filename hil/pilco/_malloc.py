@@ -80,9 +80,11 @@ def preload_env() -> dict[str, str]:
     """What to add to a fresh process's environment so that it runs on jemalloc: ``LD_PRELOAD``
     (and ``MALLOC_CONF`` unless freed memory may be returned); empty where jemalloc is not
     installed, is switched off (``$MULLAYA_HIL_ALLOCATOR=glibc``), or is preloaded already."""
-    lib = _jemalloc()
     preloaded = os.environ.get("LD_PRELOAD", "")
-    if lib is None or os.environ.get(_PRELOADED_ENV) or "jemalloc" in preloaded:
+    if os.environ.get(_PRELOADED_ENV) or "jemalloc" in preloaded:  # before the library search
+        return {}
+    lib = _jemalloc()
+    if lib is None:
         return {}
     env = {"LD_PRELOAD": f"{lib} {preloaded}".strip(), _PRELOADED_ENV: lib}
     if _enabled() and "MALLOC_CONF" not in os.environ:
