@@ -9,7 +9,9 @@
 For each case: time of the GP fit, compile time and median time of one gradient of the expected
 return (value_and_grad through the lax.scan rollout), one training iteration (GP fit plus
 at most ``--maxiter`` L-BFGS-B iterations within ``--budget`` seconds, the campaigns' cap; compile
-excluded: it happens once per shape and process), the projection to 100 iterations without a cap,
+excluded: it happens once per shape and process), "floor s": the moment-matching kernels' arithmetic
+alone at the case's sizes (:func:`kernel_floor`, a lower bound of any exact gradient built of XLA's
+ops here), the projection to 100 iterations without a cap,
 and the peak resident memory of the process (each case runs in a fresh process). Data are synthetic
 transitions of a smooth random nonlinear system (state 3-7, actions 3). Target: at most 60 s per
 training iteration.
@@ -18,7 +20,8 @@ training iteration.
 again in a subprocess with that revision's library first on the path, right after this revision's
 run of the case, so both see the same machine and load; the speed-up columns are old/new per
 training iteration, in wall time and in CPU time of the process (steadier when other processes
-share the cores). After each case a fresh process (``--probe I``) calls the compiled
+share the cores), and "grad/flr" is the old gradient's time over this floor: the most any rewrite of
+the code around the kernels could gain per gradient. After each case a fresh process (``--probe I``) calls the compiled
 value-and-gradient once on the same shapes: "2nd s" is that call's time (tracing and loading
 included) and "new" the number of programs it had to compile, i.e. missed in the persistent
 compilation cache (0: it compiled nothing).
@@ -85,6 +88,41 @@ def _config(i: int, maxiter: int, budget: float | None):  # noqa: ANN202 - Pilco
     )
 
 
+def kernel_floor(pairs: int, n: int, d: int, h: int) -> float:
+    """Median seconds of the moment-matching kernels' arithmetic alone at these sizes: per rollout
+    step and output pair one ``exp`` of an n x n matrix and the two n x n x d contractions an exact
+    value and gradient cannot do without (``Q = exp(qa + qb + za zb^T)``, then ``Q [b, b zb]`` and
+    ``ba^T Q``), H steps in a ``lax.scan`` whose next step depends on the last. No Cholesky, policy,
+    cost or backward bookkeeping: an exact value and gradient built of XLA's
+    ops on this machine is not faster, so old grad s / floor s bounds what a rewrite of the rest can
+    gain per gradient."""
+    import jax
+    import jax.numpy as jnp
+
+    rng = np.random.default_rng(0)
+    za0, zb = (jnp.asarray(0.1 * rng.standard_normal((pairs, n, d))) for _ in range(2))
+    qa, b = (jnp.asarray(0.1 * rng.standard_normal((pairs, n))) for _ in range(2))
+    w = jnp.concatenate([b[:, :, None], b[:, :, None] * zb], -1)
+
+    @jax.jit
+    def run(za: jax.Array) -> jax.Array:
+        def step(z: jax.Array, _: None) -> tuple[jax.Array, None]:
+            q = jnp.exp(qa[:, :, None] + qa[:, None, :] + jnp.einsum("pid,pjd->pij", z, zb))
+            right = jnp.einsum("pij,pjk->pik", q, w)
+            left = jnp.einsum("pi,pij->pj", b, q)
+            return z + 1e-9 * (right[..., 1:] + left[..., None]), None
+
+        return jax.lax.scan(step, za, None, length=h)[0]
+
+    run(za0).block_until_ready()
+    times = []
+    for k in range(5):
+        t0 = time.perf_counter()
+        run(za0 + 1e-6 * k).block_until_ready()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
 def run_case(i: int, maxiter: int, budget: float | None) -> dict:
     """Run one case in this process; returns the figures."""
     import hil.pilco
@@ -131,6 +169,7 @@ def run_case(i: int, maxiter: int, budget: float | None) -> dict:
     res = learner.improve_policy()
     opt_s, opt_cpu = time.perf_counter() - t0, time.process_time() - c0
     evals_per_iter = res.n_evals / max(maxiter, 1)
+    support = int(np.shape(post.support)[0])
     return {
         "case": i,
         "library": str(Path(hil.pilco.__file__).parent),
@@ -140,10 +179,11 @@ def run_case(i: int, maxiter: int, budget: float | None) -> dict:
         "n": n,
         "H": h,
         "model": model.kind,
-        "support": int(np.shape(post.support)[0]),
+        "support": support,
         "fit_s": fit_s,
         "compile_s": compile_s,
         "grad_s": grad_s,
+        "floor_s": kernel_floor(e * (e + 1) // 2, support, learner.spec.model_input_dim, h),
         "opt_s": opt_s,
         "evals": res.n_evals,
         "iteration_s": fit_s + opt_s,
@@ -236,9 +276,9 @@ def main() -> None:
     )
     hdr = (
         f"{'case':<27}{'E':>2}{'F':>2}{'n':>6}{'H':>5} {'model':<10}{'fit s':>7}{'compile s':>10}"
-        f"{'grad s':>8}{'iter s':>8}{'evals':>6}{'100-it s':>9}{'peak MB':>8}{'2nd s':>7}{'new':>4}"
+        f"{'grad s':>8}{'floor s':>8}{'iter s':>8}{'evals':>6}{'100-it s':>9}{'peak MB':>8}{'2nd s':>7}{'new':>4}"
     )
-    print(hdr + (f"{'old grad':>9}{'old iter':>9}{'old ev':>7}{'speed-up':>9}{'cpu new':>8}{'cpu old':>8}{'cpu x':>6}"
+    print(hdr + (f"{'old grad':>9}{'grad/flr':>9}{'old iter':>9}{'old ev':>7}{'speed-up':>9}{'cpu new':>8}{'cpu old':>8}{'cpu x':>6}"
                  if args.compare else ""))
     # a terminated run still removes its worktree (the finally below)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
@@ -256,7 +296,7 @@ def main() -> None:
             model = f"{r['model']}({r['support']})"
             line = (
                 f"{r['label']:<27}{r['E']:>2}{r['F']:>2}{r['n']:>6}{r['H']:>5} {model:<10}{r['fit_s']:>7.1f}"
-                f"{r['compile_s']:>10.1f}{r['grad_s']:>8.2f}{r['iteration_s']:>8.1f}{r['evals']:>6d}"
+                f"{r['compile_s']:>10.1f}{r['grad_s']:>8.2f}{r['floor_s']:>8.3f}{r['iteration_s']:>8.1f}{r['evals']:>6d}"
                 f"{r['projected_100_s']:>9.0f}{r['peak_rss_mb']:>8.0f}{second}"
             )
             if old is not None:
@@ -267,7 +307,7 @@ def main() -> None:
                     o = f"the old run imported {o['library']}, not the worktree"
                 if isinstance(o, dict):
                     o_cpu = o["iteration_cpu_s"]
-                    line += (f"{o['grad_s']:>9.2f}{o['iteration_s']:>9.1f}{o['evals']:>7d}"
+                    line += (f"{o['grad_s']:>9.2f}{o['grad_s'] / r['floor_s']:>8.1f}x{o['iteration_s']:>9.1f}{o['evals']:>7d}"
                              f"{o['iteration_s'] / r['iteration_s']:>8.1f}x{r['iteration_cpu_s']:>8.1f}{o_cpu:>8.1f}"
                              f"{o_cpu / r['iteration_cpu_s']:>5.1f}x")
                 else:

@@ -70,23 +70,31 @@ def main() -> None:
     """MULLAYA hardware-in-the-loop bridge."""
 
 
-def entry() -> None:
+def entry(module: str | None = None) -> None:
     """The ``hil`` console script: ``main`` in a process that runs on jemalloc where the system
     has it (``hil.pilco._malloc.preload_env``), by executing itself again with it preloaded.
 
     An allocator can only be chosen when a process starts; the re-execution is the same command
     line in the same process id, so signals, exit codes and the terminal are the operator's own.
+    ``module``: started as ``python -m MODULE`` (as the benchmarks start their sweeps), executed
+    again the same way.
     """
     from hil.pilco._malloc import preload_env  # imports nothing heavy
 
     extra = preload_env()
-    if extra and sys.argv and os.path.exists(sys.argv[0]):
+    if module is not None:
+        argv = [sys.executable, "-m", module, *sys.argv[1:]]
+    elif sys.argv and os.path.exists(sys.argv[0]):
+        argv = [sys.executable, *sys.argv]
+    else:
+        argv = []
+    if extra and argv:
         try:
-            os.execve(sys.executable, [sys.executable, *sys.argv], {**os.environ, **extra})
+            os.execve(sys.executable, argv, {**os.environ, **extra})
         except OSError:  # cannot execute again: go on with the allocator this process has
             pass
     main()
 
 
 if __name__ == "__main__":
-    main()
+    entry("hil.cli")

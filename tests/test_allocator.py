@@ -75,6 +75,18 @@ def test_the_entry_executes_itself_once_and_then_runs_the_command(tmp_path: Path
     assert _starts(tmp_path, **{ALLOCATOR_ENV: "glibc"}) == ["False"]
 
 
+def test_started_as_a_module_it_executes_itself_once_as_that_module(tmp_path: Path) -> None:
+    # `python -m hil.cli` (the benchmarks' sweeps): the loader names a missing preload once per
+    # start that asks for it, so one complaint is one re-execution, and the command still runs
+    base = {k: v for k, v in os.environ.items() if k not in _CLEAN}
+    missing = str(tmp_path / "libnothing.so")
+    for choice, complaints in ((missing, 1), ("glibc", 0)):
+        out = subprocess.run([sys.executable, "-m", "hil.cli", "--version"], env=base | {ALLOCATOR_ENV: choice},
+                             capture_output=True, text=True, timeout=60, check=True)
+        assert out.stdout.strip().endswith("version " + version("mullaya-hil")), out.stdout
+        assert out.stderr.count("libnothing.so") == complaints, out.stderr
+
+
 @pytest.mark.skipif(ctypes.util.find_library("jemalloc") is None, reason="jemalloc is not installed")
 def test_with_jemalloc_installed_the_command_runs_on_it(tmp_path: Path) -> None:
     assert _starts(tmp_path) == ["False", "True"]
