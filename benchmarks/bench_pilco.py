@@ -21,8 +21,8 @@ again in a subprocess with that revision's library first on the path, right afte
 run of the case, so both see the same machine and load; the speed-up columns are old/new per
 training iteration, in wall time and in CPU time of the process (steadier when other processes
 share the cores), and "grad/flr" is the old gradient's time over this floor: the most any rewrite of
-the code around the kernels could gain per gradient. After each case a fresh process (``--probe I``) calls the compiled
-value-and-gradient once on the same shapes: "2nd s" is that call's time (tracing and loading
+the code around the kernels could gain per gradient. After each case a fresh process
+(``--probe I``) calls the compiled value-and-gradient once on the same shapes: "2nd s" is that call's time (tracing and loading
 included) and "new" the number of programs it had to compile, i.e. missed in the persistent
 compilation cache (0: it compiled nothing).
 """
@@ -93,9 +93,8 @@ def kernel_floor(pairs: int, n: int, d: int, h: int) -> float:
     step and output pair one ``exp`` of an n x n matrix and the two n x n x d contractions an exact
     value and gradient cannot do without (``Q = exp(qa + qb + za zb^T)``, then ``Q [b, b zb]`` and
     ``ba^T Q``), H steps in a ``lax.scan`` whose next step depends on the last. No Cholesky, policy,
-    cost or backward bookkeeping: an exact value and gradient built of XLA's
-    ops on this machine is not faster, so old grad s / floor s bounds what a rewrite of the rest can
-    gain per gradient."""
+    cost or backward bookkeeping: an exact value and gradient built of XLA's ops on this machine is
+    not faster, so old grad s / floor s bounds what a rewrite of the rest can gain per gradient."""
     import jax
     import jax.numpy as jnp
 
