@@ -22,9 +22,9 @@ run of the case, so both see the same machine and load; the speed-up columns are
 training iteration, in wall time and in CPU time of the process (steadier when other processes
 share the cores), and "grad/flr" is the old gradient's time over this floor: the most any rewrite of
 the code around the kernels could gain per gradient. After each case a fresh process
-(``--probe I``) calls the compiled value-and-gradient once on the same shapes: "2nd s" is that call's time (tracing and loading
-included) and "new" the number of programs it had to compile, i.e. missed in the persistent
-compilation cache (0: it compiled nothing).
+(``--probe I``) calls the compiled value-and-gradient once on the same shapes: "2nd s" is that
+call's time (tracing and loading included) and "new" the number of programs it had to compile,
+i.e. missed in the persistent compilation cache (0: it compiled nothing).
 """
 
 from __future__ import annotations
@@ -122,8 +122,8 @@ def kernel_floor(pairs: int, n: int, d: int, h: int) -> float:
     return float(np.median(times))
 
 
-def run_case(i: int, maxiter: int, budget: float | None) -> dict:
-    """Run one case in this process; returns the figures."""
+def run_case(i: int, maxiter: int, budget: float | None, floor: bool = True) -> dict:
+    """Run one case in this process; returns the figures (``floor``: with :func:`kernel_floor`'s)."""
     import hil.pilco
     from hil.pilco import Dataset, PilcoLearner
     from hil.pilco._jax import jnp
@@ -182,7 +182,7 @@ def run_case(i: int, maxiter: int, budget: float | None) -> dict:
         "fit_s": fit_s,
         "compile_s": compile_s,
         "grad_s": grad_s,
-        "floor_s": kernel_floor(e * (e + 1) // 2, support, learner.spec.model_input_dim, h),
+        "floor_s": kernel_floor(e * (e + 1) // 2, support, learner.spec.model_input_dim, h) if floor else None,
         "opt_s": opt_s,
         "evals": res.n_evals,
         "iteration_s": fit_s + opt_s,
@@ -252,6 +252,8 @@ def main() -> None:
                     help="wall-clock cap of one policy optimisation, s (the campaigns' default; 0: none)")
     ap.add_argument("--json", action="store_true", help="print the raw figures as JSON (one case)")
     ap.add_argument("--probe", type=int, default=None, help=argparse.SUPPRESS)
+    # the old revision's run: the floor is this harness's arithmetic, the same whatever the library
+    ap.add_argument("--no-floor", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--compare", metavar="REV", default=None,
                     help="also run each case with the library of git revision REV (a temporary worktree)")
     args = ap.parse_args()
@@ -265,7 +267,7 @@ def main() -> None:
         print(json.dumps(probe(args.probe, args.maxiter)))
         return
     if args.case is not None and args.json:
-        print(json.dumps(run_case(args.case, args.maxiter, args.budget or None)))
+        print(json.dumps(run_case(args.case, args.maxiter, args.budget or None, floor=not args.no_floor)))
         return
     cases = range(len(CASES)) if args.case is None else [args.case]
     print(
@@ -301,7 +303,7 @@ def main() -> None:
             if old is not None:
                 # this harness, that revision's library (first on the path): the same measurement
                 o = _run([sys.executable, str(ROOT / "benchmarks" / "bench_pilco.py"), *base[2:], "--case", str(i),
-                          "--json"], old, old)
+                          "--json", "--no-floor"], old, old)
                 if isinstance(o, dict) and not o["library"].startswith(str(old)):
                     o = f"the old run imported {o['library']}, not the worktree"
                 if isinstance(o, dict):

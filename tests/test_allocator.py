@@ -27,6 +27,11 @@ entry()
 """
 
 
+def _base_env() -> dict[str, str]:
+    """This process's environment without the allocator's variables."""
+    return {k: v for k, v in os.environ.items() if k not in _CLEAN}
+
+
 @pytest.fixture
 def clean_env(monkeypatch: pytest.MonkeyPatch) -> pytest.MonkeyPatch:
     for name in _CLEAN:
@@ -61,8 +66,7 @@ def test_a_process_started_with_it_does_not_ask_again(clean_env: pytest.MonkeyPa
 def _starts(tmp_path: Path, **env: str) -> list[str]:
     script = tmp_path / "hil-probe.py"
     script.write_text(_PROBE)
-    base = {k: v for k, v in os.environ.items() if k not in _CLEAN}
-    out = subprocess.run([sys.executable, str(script), "--version"], env=base | env, capture_output=True,
+    out = subprocess.run([sys.executable, str(script), "--version"], env=_base_env() | env, capture_output=True,
                          text=True, timeout=60, check=True)
     lines = out.stdout.strip().splitlines()
     assert lines[-1].endswith("version " + version("mullaya-hil")), out.stdout
@@ -78,10 +82,9 @@ def test_the_entry_executes_itself_once_and_then_runs_the_command(tmp_path: Path
 def test_started_as_a_module_it_executes_itself_once_as_that_module(tmp_path: Path) -> None:
     # `python -m hil.cli` (the benchmarks' sweeps): the loader names a missing preload once per
     # start that asks for it, so one complaint is one re-execution, and the command still runs
-    base = {k: v for k, v in os.environ.items() if k not in _CLEAN}
     missing = str(tmp_path / "libnothing.so")
     for choice, complaints in ((missing, 1), ("glibc", 0)):
-        out = subprocess.run([sys.executable, "-m", "hil.cli", "--version"], env=base | {ALLOCATOR_ENV: choice},
+        out = subprocess.run([sys.executable, "-m", "hil.cli", "--version"], env=_base_env() | {ALLOCATOR_ENV: choice},
                              capture_output=True, text=True, timeout=60, check=True)
         assert out.stdout.strip().endswith("version " + version("mullaya-hil")), out.stdout
         assert out.stderr.count("libnothing.so") == complaints, out.stderr
