@@ -178,9 +178,10 @@ def test_cruise_start_hands_the_training_the_pid_baselines_states_past_the_windo
 
     monkeypatch.setattr(campaign_module, "train_policy", record)
     scenario, run = _short_waypoint(tmp_path), tmp_path / "run"
-    _campaign(scenario, run, 2, "--cruise-start")
-    _campaign(scenario, tmp_path / "off", 2)
-    assert len(seen) == 2 and seen[1] is None, "off unless asked for"
+    assert load_scenario(str(scenario)).training.recipe.cruise_start, "the shipped waypoint file scores the cruise"
+    _campaign(scenario, run, 2)
+    _campaign(scenario, tmp_path / "off", 2, "--no-cruise-start")
+    assert len(seen) == 2 and seen[1] is None, "the command line turns it off"
     pid = read_episode(run / "tests" / "pid.mcap")
     horizon = 20  # the 4 s window at 5 Hz
     cruise = seen[0]
