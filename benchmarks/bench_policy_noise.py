@@ -43,9 +43,13 @@ def scaled(policy: Path, scales: list[str], out_dir: Path) -> Path:
     actions, state = doc["metadata"]["actions"], doc["metadata"]["state"]
     inputs = [state[i] for i in doc["policy_inputs"]]
     for item in scales:
-        where, factor = item.split("=")
-        action, name = where.split(":")
-        doc["arrays"]["weights"][actions.index(action)][inputs.index(name)] *= float(factor)
+        try:
+            where, factor = item.split("=")
+            action, name = where.split(":")
+            doc["arrays"]["weights"][actions.index(action)][inputs.index(name)] *= float(factor)
+        except (ValueError, KeyError) as exc:
+            raise SystemExit(f"--scale {item}: expected ACTION:INPUT=FACTOR with an action of {actions} and an "
+                             f"input of {inputs} of a linear policy ({exc})") from None
     doc["sha256"] = content_hash(doc)
     out = out_dir / f"{policy.stem}-scaled.json"
     out.write_text(json.dumps(doc))
@@ -93,6 +97,9 @@ def main() -> None:
     parser.add_argument("--scale", action="append", default=[], metavar="ACTION:INPUT=FACTOR",
                         help="Also fly each policy with this gain scaled (repeatable; all scalings together).")
     args = parser.parse_args()
+    for p in args.policies:
+        if not p.is_file():
+            parser.error(f"no policy file {p}")
     sc = load_scenario(args.scenario)
     seeds = list(range(FIRST_SEED, FIRST_SEED + args.seeds))
     print(f"{args.scenario}: {sc.task.metric} over test seeds {seeds[0]}-{seeds[-1]}, mean [min, max]")
