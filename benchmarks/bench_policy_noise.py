@@ -34,7 +34,8 @@ from hil.scenario import load_scenario
 from hil.scenario.kinds.depth import SETTLE_S
 
 FIRST_SEED = 101
-"""Test seeds from here on: none of a campaign's own dives (seed * 1000 + index) uses them."""
+"""Test seeds from here on: a campaign's dives use seed * 1000 + index (+ 500 for its tests, 999 for
+its PID baseline), so no campaign of under 100 dives has flown these draws."""
 
 
 def scaled(policy: Path, scales: list[str], out_dir: Path) -> Path:
