@@ -31,7 +31,8 @@ from hil.navigation.ekf import NavNoise
 from hil.pilco.policy_file import content_hash
 from hil.safety.config import load_envelope, tightened_by
 from hil.scenario import load_scenario
-from hil.scenario.kinds.depth import SETTLE_S
+from hil.scenario.kinds.depth import DepthTask
+from hil.scenario.types import Scenario
 
 FIRST_SEED = 101
 """Test seeds from here on: a campaign's dives use seed * 1000 + index (+ 500 for its tests, 999 for
@@ -57,22 +58,19 @@ def scaled(policy: Path, scales: list[str], out_dir: Path) -> Path:
     return out
 
 
-def fly(scenario: str, policy: Path | None, seed: int, noise: float, log_dir: Path) -> dict:
+def fly(sc: Scenario, policy: Path | None, seed: int, noise: float, log_dir: Path) -> dict:
     """One test dive of the PID (``policy`` None) or a policy file; its metric and held-depth figures."""
-    sc = load_scenario(scenario)
     env = tightened_by(load_envelope(), sc.envelope)
     ctrl = sc.make_controller("pid") if policy is None else PolicyController.from_file(policy, learning_spec(sc, env), "test")
     result = asyncio.run(run_dive(
         make_link("sil:", scenario=sc, seed=seed, noise=noise), ctrl, env, rate_hz=sc.control_rate_hz,
         duration_s=sc.duration_s("test"), log_path=log_dir / f"{seed}-{noise}.mcap",
-        metadata={"scenario": scenario, "seed": seed}, nav_noise=NavNoise.uniform(max(noise, 1e-4)),
+        metadata={"scenario": sc.name, "seed": seed}, nav_noise=NavNoise.uniform(max(noise, 1e-4)),
         metrics=sc.metrics,
     ))  # fmt: skip
     out = {"metric": sc.metrics(result).get(sc.task.metric), "aborted": result.abort is not None}
-    hold = sc.task.reference_depth_m(sc)
-    traj = np.asarray(result.trajectory, float)
-    if hold is not None and traj.size and (traj[:, 0] > SETTLE_S).any():
-        err = traj[traj[:, 0] > SETTLE_S, 3] - hold
+    err = sc.task.held_depth_errors(sc, result) if isinstance(sc.task, DepthTask) else None
+    if err is not None:
         out["mean"], out["sd"] = float(err.mean()), float(err.std())
     return out
 
@@ -116,7 +114,7 @@ def main() -> None:
             print(what)
             for label, policy in flown:
                 draws = seeds if noise > 0 else seeds[:3]  # without noise the seeds differ only in the start draw
-                print(row(label, [fly(args.scenario, policy, s, noise, log_dir) for s in draws]), flush=True)
+                print(row(label, [fly(sc, policy, s, noise, log_dir) for s in draws]), flush=True)
 
 
 if __name__ == "__main__":

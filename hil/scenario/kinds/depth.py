@@ -33,16 +33,21 @@ class DepthTask(WaypointTask):
         """The depth PID: the waypoint autopilot with an outer depth loop."""
         return DepthPid(self.make_guidance(sc, phase), autopilot(sc, "speed"), loop(sc, "depth"), sc.dt_s)
 
+    def held_depth_errors(self, sc: Scenario, result: EpisodeResult) -> np.ndarray | None:
+        """The filtered depth minus the held depth at each tick after ``SETTLE_S``, m (None: no
+        such tick, or no depth to hold)."""
+        hold = self.reference_depth_m(sc)
+        traj = np.asarray(result.trajectory, dtype=float)
+        if hold is None or not traj.size:
+            return None
+        settled = traj[:, 0] > SETTLE_S
+        return traj[settled, 3] - hold if settled.any() else None
+
     def metrics(self, sc: Scenario, result: EpisodeResult) -> dict[str, Any]:
         """The waypoint metrics and the RMSE from the held depth after ``SETTLE_S``."""
         out = super().metrics(sc, result)
-        hold = self.reference_depth_m(sc)
-        traj = np.asarray(result.trajectory, dtype=float)
-        out["depth_rmse_m"] = None
-        if hold is not None and traj.size:
-            settled = traj[:, 0] > SETTLE_S
-            if settled.any():
-                out["depth_rmse_m"] = float(np.sqrt(np.mean((traj[settled, 3] - hold) ** 2)))
+        err = self.held_depth_errors(sc, result)
+        out["depth_rmse_m"] = None if err is None else float(np.sqrt(np.mean(err**2)))
         return out
 
 
