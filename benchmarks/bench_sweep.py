@@ -77,10 +77,11 @@ def main() -> None:
 def _write_variant(scenario: str, sets: list[str], path: Path) -> None:
     import tomli_w
 
-    from hil.commands.overrides import apply, parse_override, scenario_text
+    from hil.commands.overrides import apply, parse_override
+    from hil.scenario import scenario_data
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(tomli_w.dumps(apply(scenario_text(scenario), [parse_override(kv) for kv in sets], scenario)))
+    path.write_text(tomli_w.dumps(apply(scenario_data(scenario)[0], [parse_override(kv) for kv in sets], scenario)))
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ import copy
 import re
 import tomllib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -71,21 +70,15 @@ def parse_grid(text: str) -> list[Override]:
     return [Override(key.strip(), parse_value(v.strip())) for v in values.split(",")]
 
 
-def scenario_text(name_or_path: str) -> str:
-    """The TOML text of a shipped scenario (by name) or a scenario file."""
-    if name_or_path.endswith(".toml") or "/" in name_or_path:
-        return Path(name_or_path).read_text(encoding="utf-8")
-    return (resources.files("hil") / "scenarios" / f"{name_or_path}.toml").read_text(encoding="utf-8")
-
-
-def apply(text: str, overrides: list[Override], source: str) -> dict[str, Any]:
-    """The scenario's TOML data with ``overrides`` (``plant`` aside), validated as a scenario.
+def apply(data: dict[str, Any], overrides: list[Override], source: str) -> dict[str, Any]:
+    """A copy of the scenario's TOML ``data`` (``hil.scenario.scenario_data``) with ``overrides``
+    (``plant`` aside), validated as a scenario.
 
     Raises:
         OverrideError: a key that leads nowhere (through a value, not a table).
         ScenarioError: the variant is not a valid scenario (an unknown key, a bad value).
     """
-    data = copy.deepcopy(tomllib.loads(text))
+    data = copy.deepcopy(data)
     for o in overrides:
         if o.key == PLANT:
             continue

@@ -20,11 +20,12 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
-from hil.commands.overrides import Override, apply, parse_grid, parse_override, plant_of, scenario_text
+from hil.commands.overrides import Override, apply, parse_grid, parse_override, plant_of
 from hil.commands.sweep_job import WORKER_FILE, pack, run_job, thread_env, unpack
 from hil.commands.sweep_report import campaign_row, fmt, group_rows, write
 from hil.commands.tables import WIDE, console_is_terminal
 from hil.errors import ConfigError, HilError
+from hil.scenario import scenario_data
 
 
 class SweepFailed(HilError):
@@ -43,11 +44,11 @@ def plan(scenarios: tuple[str, ...], seeds: range, episodes: int, out: Path, set
 
     jobs = []
     for scenario in scenarios:
-        text = scenario_text(scenario)
+        base, _ = scenario_data(scenario)
         stem = Path(scenario).stem
         for value in grid or [None]:
             overrides = sets + ([value] if value is not None else [])
-            data = apply(text, overrides, scenario)
+            data = apply(base, overrides, scenario)
             plant = plant_of(overrides)
             label = value.label if value is not None else ""
             for seed in seeds:

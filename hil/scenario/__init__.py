@@ -13,15 +13,20 @@ The package splits into :mod:`~hil.scenario.types` (the frozen dataclasses every
 :mod:`~hil.scenario.recipe` (the learning recipe's knobs), :mod:`~hil.scenario._reader` (the typed
 TOML section reader), :mod:`~hil.scenario.kinds` (one module per task kind: its course, guidance,
 baseline controllers, metrics and success test) and :mod:`~hil.scenario.loader` (validation,
-consistency checks and loading by name or path).
+consistency checks and loading by name or path, a file on top of a base).
 """
 
 from __future__ import annotations
 
 from hil.scenario.kinds import TaskKind, register, task_kind
-from hil.scenario.loader import list_scenarios, load_scenario, scenario_from_dict
+from hil.scenario.loader import (
+    list_scenarios,
+    load_scenario,
+    scenario_data,
+    scenario_from_dict,
+)
 from hil.scenario.recipe import Recipe
 from hil.scenario.types import Scenario, ScenarioError
 
 __all__ = ["Recipe", "Scenario", "ScenarioError", "TaskKind", "list_scenarios", "load_scenario", "register",
-           "scenario_from_dict", "task_kind"]
+           "scenario_data", "scenario_from_dict", "task_kind"]

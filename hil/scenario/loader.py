@@ -5,7 +5,9 @@ Shipped scenarios are the ``*.toml`` files in the ``hil/scenarios/`` package dat
 
 from __future__ import annotations
 
+import os
 import tomllib
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path as FsPath
 from typing import Any
@@ -87,27 +89,89 @@ def list_scenarios() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
-def load_scenario(name_or_path: str | FsPath) -> Scenario:
-    """Load a shipped scenario by name (``"waypoint"``) or any TOML file by path.
+@dataclass(frozen=True)
+class _Located:
+    """A scenario file found: its name in errors, its text, the folder its base paths start from
+    (None for a shipped file: its base is another shipped name or a path from the working folder),
+    and what identifies the file however it was spelt."""
 
-    Raises:
-        ScenarioError: no such scenario or file, invalid TOML, or invalid content.
-    """
+    source: str
+    text: str
+    folder: FsPath | None
+    identity: str
+
+
+def _locate(name_or_path: str | FsPath, folder: FsPath | None) -> _Located:
+    """A shipped scenario by name, or a file by path (relative to ``folder`` when one is given)."""
     text_name = str(name_or_path)
     if isinstance(name_or_path, str) and not text_name.endswith(".toml") and "/" not in text_name:
         if text_name not in list_scenarios():
             raise ScenarioError(f"unknown scenario {text_name!r} (shipped: {', '.join(list_scenarios())})")
         resource = resources.files("hil") / "scenarios" / f"{text_name}.toml"
-        source, raw = f"{text_name}.toml", resource.read_text(encoding="utf-8")
-    else:
-        path = FsPath(name_or_path)
-        try:
-            raw = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ScenarioError(f"cannot read scenario file {path}: {exc.strerror or exc}") from exc
-        source = str(path)
+        return _Located(f"{text_name}.toml", resource.read_text(encoding="utf-8"), None, f"shipped:{text_name}")
+    path = FsPath(name_or_path)
+    if folder is not None and not path.is_absolute():
+        path = FsPath(os.path.normpath(folder / path))
     try:
-        data = tomllib.loads(raw)
+        raw = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario file {path}: {exc.strerror or exc}") from exc
+    return _Located(str(path), raw, path.parent, str(path.resolve()))
+
+
+def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``over`` on top: tables merge key by key, any other value replaces the base's."""
+    out = dict(base)
+    for key, value in over.items():
+        both_tables = isinstance(value, dict) and isinstance(out.get(key), dict)
+        out[key] = _merged(out[key], value) if both_tables else value
+    return out
+
+
+def _resolved(file: _Located, chain: tuple[_Located, ...]) -> dict[str, Any]:
+    """The data of ``file`` with its bases merged in (``chain``: the files that led to it)."""
+    try:
+        data = tomllib.loads(file.text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: invalid TOML: {exc}") from exc
+        raise ScenarioError(f"{file.source}: invalid TOML: {exc}") from exc
+    head = data.get("scenario")
+    base = head.pop("base", None) if isinstance(head, dict) else None
+    if base is None:
+        return data
+    where = f"{file.source}: [scenario].base"
+    if not isinstance(base, str) or not base:
+        raise ScenarioError(f"{where}: expected a scenario name or a file path, got {base!r}")
+    try:
+        below = _locate(base, file.folder)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+    chain = (*chain, file)
+    if below.identity in {f.identity for f in chain}:
+        raise ScenarioError(f"{where}: a cycle, {' -> '.join(f.source for f in (*chain, below))}")
+    return _merged(_resolved(below, chain), data)
+
+
+def scenario_data(name_or_path: str | FsPath) -> tuple[dict[str, Any], str]:
+    """The TOML data of a shipped scenario (by name) or a file (by path), and its source for errors.
+
+    A file may start from another: ``[scenario] base = "depth"`` (a shipped scenario) or ``base =
+    "other.toml"`` (a path, relative to this file's folder) takes every table of the base and puts
+    this file's on top, key by key; a value that is not a table (an array, a number) replaces the
+    base's. The data returned is complete, without ``base``.
+
+    Raises:
+        ScenarioError: no such scenario or file, invalid TOML, or a base that is missing or cyclic.
+    """
+    file = _locate(name_or_path, None)
+    return _resolved(file, ()), file.source
+
+
+def load_scenario(name_or_path: str | FsPath) -> Scenario:
+    """Load a shipped scenario by name (``"waypoint"``) or any TOML file by path (see
+    :func:`scenario_data` for a file that starts from another).
+
+    Raises:
+        ScenarioError: no such scenario or file, invalid TOML, or invalid content.
+    """
+    data, source = scenario_data(name_or_path)
     return scenario_from_dict(data, source)

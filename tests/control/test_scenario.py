@@ -16,6 +16,7 @@ from hil.scenario import (
     ScenarioError,
     list_scenarios,
     load_scenario,
+    scenario_data,
     scenario_from_dict,
 )
 
@@ -57,6 +58,51 @@ def test_depth_variants_match_the_paper() -> None:
     assert sc.kind == "depth" and sc.course.hold_depth_m == 5.0
     three = load_scenario("depth3")
     assert three.targets("test") == ((30.0, 30.0, 5.0), (70.0, 70.0, 3.0), (90.0, 100.0, 5.0))
+
+
+def test_a_file_on_top_of_a_base(tmp_path: Path) -> None:
+    # depth3 is depth with its own name, description and test targets, and nothing else.
+    depth, three = scenario_data("depth")[0], scenario_data("depth3")[0]
+    assert "base" not in three["scenario"] and three["guidance"]["targets_m"][1] == [70.0, 70.0, 3.0]
+    for table in ("scenario", "guidance"):
+        kept = {k: v for k, v in three[table].items() if k not in ("name", "description", "targets_m")}
+        assert kept == {k: v for k, v in depth[table].items() if k not in ("name", "description", "targets_m")}
+    assert {k: v for k, v in three.items() if k not in ("scenario", "guidance")} == \
+        {k: v for k, v in depth.items() if k not in ("scenario", "guidance")}
+    # A user's file on a shipped base: a key replaces the base's, a nested table merges key by key.
+    mine = tmp_path / "mine.toml"
+    mine.write_text('[scenario]\nbase = "waypoint"\nname = "mine"\n[training]\nduration_s = 8.0\n'
+                    '[controller.loops.speed]\nkp = 700.0\n')
+    sc, way = load_scenario(mine), load_scenario("waypoint")
+    assert (sc.name, sc.source, sc.training.duration_s) == ("mine", str(mine), 8.0)
+    assert sc.targets("train") == way.targets("train") and sc.policy == way.policy
+    speed, way_speed = sc.controller.loops["speed"], way.controller.loops["speed"]
+    assert speed.kp == 700.0 and (speed.ki, speed.out_max) == (way_speed.ki, way_speed.out_max)
+    # A base by path is found beside the file that names it, and chains.
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "on_mine.toml").write_text('[scenario]\nbase = "../mine.toml"\nname = "two"\n')
+    two = load_scenario(tmp_path / "sub" / "on_mine.toml")
+    assert (two.name, two.training.duration_s, two.controller.loops["speed"].kp) == ("two", 8.0, 700.0)
+
+
+def test_a_bad_base_is_one_clear_error(tmp_path: Path) -> None:
+    def write(name: str, base: str) -> Path:
+        (tmp_path / name).write_text(f'[scenario]\nbase = {base}\n')
+        return tmp_path / name
+
+    with pytest.raises(ScenarioError, match=r"a\.toml: \[scenario\]\.base: unknown scenario 'nope'"):
+        load_scenario(write("a.toml", '"nope"'))
+    with pytest.raises(ScenarioError, match=r"b\.toml: \[scenario\]\.base: cannot read scenario file .*missing\.toml"):
+        load_scenario(write("b.toml", '"missing.toml"'))
+    with pytest.raises(ScenarioError, match=r"c\.toml: \[scenario\]\.base: expected a scenario name or a file path, got 3"):
+        load_scenario(write("c.toml", "3"))
+    write("d.toml", '"e.toml"')
+    with pytest.raises(ScenarioError, match=r"\[scenario\]\.base: a cycle, .*e\.toml -> .*d\.toml -> .*e\.toml"):
+        load_scenario(write("e.toml", '"d.toml"'))
+    # The merged file is checked as any other: a key the base lacks is refused.
+    (tmp_path / "f.toml").write_text('[scenario]\nbase = "depth"\n[training]\nno_such_knob = 1\n')
+    with pytest.raises(ScenarioError, match="no_such_knob"):
+        load_scenario(tmp_path / "f.toml")
 
 
 def test_path_matches_the_paper() -> None:

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from hil.commands.overrides import OverrideError, apply, parse_grid, parse_override, scenario_text
-from hil.scenario import ScenarioError
+from hil.commands.overrides import OverrideError, apply, parse_grid, parse_override
+from hil.scenario import ScenarioError, scenario_data
 
 pytest.importorskip("ray")
 
@@ -72,7 +72,7 @@ def test_a_sweep_survives_a_killed_worker_and_agrees_with_its_campaigns(tmp_path
 def test_overrides_and_grids_are_checked_before_anything_runs() -> None:
     assert parse_override("training.duration_s=4").value == 4
     assert [o.value for o in parse_grid("training.limit_penalty=1,3.5,x")] == [1, 3.5, "x"]
-    text = scenario_text("waypoint")
+    text, _ = scenario_data("waypoint")
     data = apply(text, [parse_override("policy.inducing_points=50")], "waypoint")
     assert data["policy"]["inducing_points"] == 50
     with pytest.raises(ScenarioError, match="unknown key"):
