@@ -23,7 +23,13 @@ from hil.learning.controllers import (
     PerturbedPolicyController,
     PolicyController,
 )
-from hil.learning.dataset import EpisodeData, episode_data, flown_cost, measurement_noise, run_dataset
+from hil.learning.dataset import (
+    EpisodeData,
+    episode_data,
+    flown_cost,
+    measurement_noise,
+    training_data,
+)
 from hil.learning.runstate import (
     RunState,
     best_flown,
@@ -46,9 +52,6 @@ from hil.pilco.policy_file import load_policy, save_policy
 
 EXPLORATION = ("random", "pid-perturbed")
 """Controller kinds of the exploration dives that open a campaign (``--explore``)."""
-
-PID_MODEL_HORIZONS = 2
-"""Training horizons of the PID baseline dive's start that enter the dynamics model."""
 
 HELD_OUT_DIVES = 3
 """The latest policy dives each training predicts without their transitions (its calibration check)."""
@@ -209,48 +212,27 @@ class Campaign:
 
     async def _train(self, iteration: int) -> TrainReport | None:
         self.hooks.on_stage(f"training policy {iteration}")
-        data, infos = run_dataset(sorted(self.state.root.glob("episodes/*.mcap")), self.spec)
-        held_out = self._held_out(infos)
-        starts = np.array([i.states[0] for i in infos if len(i.states)])
-        pid_log = self.state.path("tests", "pid.mcap")
-        # read once: the model learns from its head, the cruise start (if asked for) is its tail
-        pid_run = run_dataset([pid_log], self.spec) if pid_log.exists() else None
-        pid_head = None if pid_run is None else (
-            tuple(a[:PID_MODEL_HORIZONS * self.spec.horizon] for a in pid_run[0]), pid_run[1])
-        # The learned policies' test dives are real transitions too, and the only ones from the
-        # cruise regime (the training window starts slow): the dynamics model learns from them, a
-        # training horizon's worth of each, so that they do not drown the learning dives.
-        parts = [run_dataset(sorted(self.state.root.glob("tests/*-policy.mcap")), self.spec,
-                             max_per_log=self.spec.horizon)]
-        if pid_head is not None:
-            # The PID baseline is a real dive of the same vehicle, the only one that leaves the
-            # surface and reaches cruise before any policy does: its first two training horizons
-            # (start, dive, acceleration) teach the model how the fins act at speed. The policy
-            # is found by PILCO (its gains enter only with policy_init = "pid", below).
-            parts.append(pid_head)
-        for more, more_infos in parts:
-            data = tuple(np.concatenate([a, b]) for a, b in zip(data, more))  # type: ignore[assignment]
-            infos += more_infos
-        cruise = None
-        if self.recipe.cruise_start and pid_run is not None:
-            # The PID baseline past one training horizon: the regime the test flies after the
-            # learning dive's window, which a rollout from the start alone never scores.
-            cruise = pid_run[0][0][self.spec.horizon:]
+        td = training_data(self.state.root, self.spec)
+        data, infos = td.transitions, td.infos
+        held_out = self._held_out(td.dives)
+        # The PID baseline past one training horizon: the regime the test flies after the learning
+        # dive's window, which a rollout from the start alone never scores.
+        cruise = td.cruise if self.recipe.cruise_start else None
         start_from = warm_start_iteration(self.state.episodes, self.state.trainings, self.recipe.warm_start, iteration)
         previous = _or_latest(self.state.root / "policies" / f"params-{start_from:03d}.npz")
         previous_gp = _or_latest(self.state.root / "policies" / f"gp-{iteration - 1:03d}.npz")
         used = [f"{i.path.name}: {i.note}" for i in infos]
         imitate = None
-        if self.recipe.policy_init == "pid" and not previous.exists() and pid_head is not None:
+        if self.recipe.policy_init == "pid" and not previous.exists() and td.pid_head is not None:
             # The first policy starts from a linear fit of the PID baseline's commands at the start
             # of its dive (the same transitions the model learns from), not from a random draw.
-            (pid_x, pid_u, _), _ = pid_head
+            pid_x, pid_u, _ = td.pid_head
             imitate = (pid_x, pid_u)
         stop = asyncio.Event()
         watcher = asyncio.create_task(self.flyer.watch_health(stop, self.state.path("link-health.jsonl")))
         try:
             learner, report = await asyncio.to_thread(
-                train_policy, self.spec, data, starts, self.recipe, seed=self.settings.seed * 100 + iteration,
+                train_policy, self.spec, data, td.starts, self.recipe, seed=self.settings.seed * 100 + iteration,
                 previous_params=load_params(previous) if previous.exists() else None,
                 previous_hyper=load_hyper(previous_gp) if previous_gp.exists() else None,
                 obs_noise=measurement_noise(infos) if self.recipe.policy_noise else None, imitate=imitate,

@@ -223,6 +223,63 @@ def run_dataset(paths: list[Path], spec: LearningSpec, *, max_per_log: int | Non
     return (np.concatenate(xs), np.concatenate(us), np.concatenate(ys)), infos
 
 
+PID_MODEL_HORIZONS = 2
+"""Training horizons of the PID baseline dive's start that enter the dynamics model."""
+
+
+@dataclass(frozen=True)
+class TrainingData:
+    """What a campaign's training learns from, read from its run directory.
+
+    Attributes:
+        transitions: (x, u, x') of the learning dives, then of the policies' test dives (a training
+            horizon's worth of each), then of the PID baseline's first ``PID_MODEL_HORIZONS`` horizons.
+        dives: the learning dives' logs (their transitions come first, in log order).
+        infos: every log used, the learning dives first.
+        pid_head: the PID baseline's part of ``transitions`` (None without a baseline).
+        cruise: the PID baseline's states past one training horizon (None without a baseline).
+    """
+
+    transitions: tuple[np.ndarray, np.ndarray, np.ndarray]
+    dives: list[EpisodeData]
+    infos: list[EpisodeData]
+    pid_head: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    cruise: np.ndarray | None
+
+    @property
+    def starts(self) -> np.ndarray:
+        """The learning dives' first states (N, D)."""
+        return np.array([i.states[0] for i in self.dives if len(i.states)])
+
+
+def training_data(root: Path, spec: LearningSpec, *, before: int | None = None) -> TrainingData:
+    """The transitions a training in run directory ``root`` learns from (``before``: only the dives
+    with an index below it, as a training at that point of the campaign saw them)."""
+    def logs(pattern: str) -> list[Path]:
+        return [p for p in sorted(root.glob(pattern)) if before is None or int(p.name.split("-")[0]) < before]
+
+    data, dives = run_dataset(logs("episodes/*.mcap"), spec)
+    infos = list(dives)
+    pid_log = root / "tests" / "pid.mcap"
+    # read once: the model learns from its head, the cruise start is its tail
+    pid_run = run_dataset([pid_log], spec) if pid_log.exists() else None
+    pid_head = None if pid_run is None else tuple(a[:PID_MODEL_HORIZONS * spec.horizon] for a in pid_run[0])
+    # The learned policies' test dives are real transitions too, and the only ones from the cruise
+    # regime (the training window starts slow): the model learns from them, a training horizon's
+    # worth of each, so that they do not drown the learning dives.
+    parts = [run_dataset(logs("tests/*-policy.mcap"), spec, max_per_log=spec.horizon)]
+    if pid_run is not None:
+        # The PID baseline is a real dive of the same vehicle, the only one that leaves the surface
+        # and reaches cruise before any policy does: its first two training horizons (start, dive,
+        # acceleration) teach the model how the fins act at speed.
+        parts.append((pid_head, pid_run[1]))
+    for more, more_infos in parts:
+        data = tuple(np.concatenate([a, b]) for a, b in zip(data, more))  # type: ignore[assignment]
+        infos += more_infos
+    cruise = None if pid_run is None else pid_run[0][0][spec.horizon:]
+    return TrainingData(data, dives, infos, pid_head, cruise)  # type: ignore[arg-type]
+
+
 def flown_cost(data: EpisodeData, spec: LearningSpec, *, aborted: bool) -> float | None:
     """The saturating cost a dive really flew over the training horizon (None without two ticks);
     an aborted dive pays the full per-step cost for the steps it did not fly."""
