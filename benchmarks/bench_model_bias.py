@@ -72,9 +72,9 @@ def main() -> None:
     for path in (campaign, report, *args.dives):
         if not path.exists():
             parser.error(f"no file {path}")
-    settings = json.loads(campaign.read_text())["settings"]
-    trained = json.loads(report.read_text())
-    flown = [e["index"] for e in json.loads(campaign.read_text())["episodes"] if e.get("policy_hash") == trained["policy_hash"]]
+    doc, trained = json.loads(campaign.read_text()), json.loads(report.read_text())
+    settings = doc["settings"]
+    flown = [e["index"] for e in doc["episodes"] if e.get("policy_hash") == trained["policy_hash"]]
     if not flown:
         parser.error(f"training {args.training}'s policy was never flown, so no point of the campaign is known for it")
     data, source = scenario_data(settings["scenario_file"])

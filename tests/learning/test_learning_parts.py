@@ -23,11 +23,17 @@ from hil.learning.dataset import (
     measurement_noise,
     run_dataset,
     smooth_features,
+    training_data,
     transitions,
 )
 from hil.learning.runstate import RunDirError, RunState, warm_start_iteration
 from hil.learning.settings import CampaignSettings
-from hil.learning.spec import BreachLimit, LearningSpecError, learning_spec, saturating_cost
+from hil.learning.spec import (
+    BreachLimit,
+    LearningSpecError,
+    learning_spec,
+    saturating_cost,
+)
 from hil.learning.train import breach_probability, initial_distribution, pilco_config
 from hil.logs import read_episode
 from hil.navigation.ekf import NavNoise
@@ -260,6 +266,25 @@ def test_truncated_log_still_contributes_and_says_so(explore_log: Path, spec, tm
     assert 0 < by_name["killed.mcap"].transitions <= 59
     assert by_name["garbage.mcap"].transitions == 0 and "unreadable" in by_name["garbage.mcap"].note
     assert len(x) == 59 + by_name["killed.mcap"].transitions
+
+
+def test_training_data_reads_a_run_directory_as_a_training_saw_it(explore_log: Path, spec, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    for rel in ("episodes/000-random.mcap", "episodes/001-random.mcap", "episodes/003-policy.mcap",
+                "tests/002-policy.mcap", "tests/pid.mcap"):
+        (tmp_path / rel).parent.mkdir(exist_ok=True)
+        (tmp_path / rel).write_bytes(explore_log.read_bytes())
+    one = len(run_dataset([explore_log], spec)[0][0])
+    td = training_data(tmp_path, spec)
+    # the learning dives first, then each test (at most a horizon), then the PID baseline's head
+    assert [i.path.name for i in td.infos] == ["000-random.mcap", "001-random.mcap", "003-policy.mcap",
+                                               "002-policy.mcap", "pid.mcap"]
+    assert len(td.transitions[0]) == 5 * one and len(td.dives) == 3 and td.starts.shape == (3, spec.state_dim)
+    assert td.pid_head is not None and len(td.pid_head[0]) == one
+    assert td.cruise is not None and len(td.cruise) == max(0, one - spec.horizon)
+    # before episode 3: what training at that point had, the dive 3 and its test not yet flown
+    early = training_data(tmp_path, spec, before=3)
+    assert [i.path.name for i in early.infos] == ["000-random.mcap", "001-random.mcap", "002-policy.mcap", "pid.mcap"]
+    assert np.array_equal(early.transitions[0], np.concatenate([td.transitions[0][:2 * one], td.transitions[0][3 * one:]]))
 
 
 def test_breach_probability_matches_the_gaussian_tail() -> None:
