@@ -57,6 +57,12 @@ HELD_OUT_DIVES = 3
 """The latest policy dives each training predicts without their transitions (its calibration check)."""
 
 
+def training_seed(campaign_seed: int, iteration: int) -> int:
+    """The seed of a campaign's training ``iteration``: its GP fit (the inducing points' draw) and
+    policy search, so that the training can be rebuilt from the run directory."""
+    return campaign_seed * 100 + iteration
+
+
 class Flyer(Protocol):
     """Flies one dive and logs it; built by the CLI for the embedded plant or a real link."""
 
@@ -232,7 +238,7 @@ class Campaign:
         watcher = asyncio.create_task(self.flyer.watch_health(stop, self.state.path("link-health.jsonl")))
         try:
             learner, report = await asyncio.to_thread(
-                train_policy, self.spec, data, td.starts, self.recipe, seed=self.settings.seed * 100 + iteration,
+                train_policy, self.spec, data, td.starts, self.recipe, seed=training_seed(self.settings.seed, iteration),
                 previous_params=load_params(previous) if previous.exists() else None,
                 previous_hyper=load_hyper(previous_gp) if previous_gp.exists() else None,
                 obs_noise=measurement_noise(infos) if self.recipe.policy_noise else None, imitate=imitate,
