@@ -70,6 +70,27 @@ def test_fit_switches_to_fitc_above_threshold() -> None:
         assert np.sqrt(np.mean((model.predict(xt)[0] - small.predict(xt)[0]) ** 2)) < 0.1
 
 
+def test_fitc_evidence_learns_the_noise_a_subset_misses() -> None:
+    # Most points in one dense regime (a vehicle's hold), a few spread wide (its transients). On the
+    # FITC evidence of every point the noise learned is the data's on each draw; on the full
+    # evidence of a random n_inducing of them (the default, "subset") it is left to the draw.
+    def f(x: np.ndarray) -> np.ndarray:
+        return np.sin(2 * x[:, :1]) + 0.3 * x[:, 1:2]
+
+    noise: dict[str, list[float]] = {"fitc": [], "subset": []}
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        x = np.vstack([rng.normal(0.0, 0.15, (900, 2)), rng.uniform(-3, 3, (100, 2))])
+        y = f(x) + 0.05 * rng.standard_normal((len(x), 1))
+        for evidence, found in noise.items():
+            model = fit_gp(x, y, config=GPFitConfig(restarts=0, sparse_threshold=200, n_inducing=30, seed=seed,
+                                                    sparse_evidence=evidence))
+            assert model.kind == "fitc"
+            found.append(float(model.hyper.noise_var[0]))
+    assert np.allclose(noise["fitc"], 0.05**2, rtol=0.15), noise
+    assert not np.allclose(noise["subset"], 0.05**2, rtol=0.15), noise
+
+
 def test_select_inducing_spreads_points() -> None:
     rng = np.random.default_rng(24)
     x = np.vstack([rng.normal(0, 0.1, (500, 2)), rng.normal(5, 0.1, (20, 2))])  # small far cluster
