@@ -69,7 +69,8 @@ def rollout_rows(learner: PilcoLearner, spec: LearningSpec, td: TrainingData, re
     tail = max(1, round(tail_s / spec.dt_s))
     rows = []
     for label, (mean, cov) in starts:
-        roll = PilcoLearner(pilco_config(spec, mean, cov, recipe, seed=0, obs_noise=measurement_noise(td.infos)))
+        noise = measurement_noise(td.infos) if recipe.policy_noise else None  # as the training rolled out
+        roll = PilcoLearner(pilco_config(spec, mean, cov, recipe, seed=0, obs_noise=noise))
         roll.dataset, roll.model, roll.params = learner.dataset, learner.model, params
         predicted = roll.predict()["state_mean"][-tail:].mean(axis=0)
         rows.append(f"    from {label}: " + ", ".join(f"{n} {v:+.4f}" for n, v in zip(spec.state_names, predicted)))
