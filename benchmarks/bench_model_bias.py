@@ -6,9 +6,9 @@ This rebuilds training ``K`` of a run directory (its dives, its hyperparameters)
 of the given dive logs one step ahead, and prints the mean error per state over the ticks after
 ``--after`` (its sd beside it, and the flown step's sd for scale), and where the model says the
 training's policy settles: its predicted state over the last ``--tail`` s of the rollouts from the
-training's starts. ``--extra-state`` fits a second
-model on the same dives with another model state (the scenario's ``[policy] extra_state``), to see
-whether a state the model lacks is what it gets wrong:
+training's starts. ``--extra-state`` fits a second model on the same dives with another model state
+(the scenario's ``[policy] extra_state``), to see whether a state the model lacks is what it gets
+wrong:
 
     python benchmarks/bench_model_bias.py RUN --training 5 RUN/tests/006-policy.mcap RUN/tests/pid.mcap \\
         --after 30 --extra-state q,r,lag.propeller_rpm,z,theta
@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from hil.commands.overrides import Override, apply
 from hil.learning.campaign import training_seed
 from hil.learning.dataset import (
     TrainingData,
@@ -67,9 +68,9 @@ def rollout_rows(learner: PilcoLearner, spec: LearningSpec, td: TrainingData, re
     if td.cruise is not None and len(td.cruise) > 1:
         starts.append(("the second start (the PID baseline past one horizon)", initial_distribution(td.cruise)))
     tail = max(1, round(tail_s / spec.dt_s))
+    noise = measurement_noise(td.infos) if recipe.policy_noise else None  # as the training rolled out
     rows = []
     for label, (mean, cov) in starts:
-        noise = measurement_noise(td.infos) if recipe.policy_noise else None  # as the training rolled out
         roll = PilcoLearner(pilco_config(spec, mean, cov, recipe, seed=0, obs_noise=noise))
         roll.dataset, roll.model, roll.params = learner.dataset, learner.model, params
         predicted = roll.predict()["state_mean"][-tail:].mean(axis=0)
@@ -113,13 +114,14 @@ def main() -> None:
     if not flown:
         parser.error(f"training {args.training}'s policy was never flown, so no point of the campaign is known for it")
     data, source = scenario_data(settings["scenario_file"])
-    env = tightened_by(load_envelope(), scenario_from_dict(data, source).envelope)
+    trained_on = scenario_from_dict(data, source)
+    env = tightened_by(load_envelope(), trained_on.envelope)
     recipe = Recipe(**settings["recipe"])
-    variants = [("as trained", scenario_from_dict(data, source), load_hyper(args.run / "policies" / f"gp-{args.training:03d}.npz"))]
+    variants = [("as trained", trained_on, load_hyper(args.run / "policies" / f"gp-{args.training:03d}.npz"))]
     if args.extra_state:
-        other = json.loads(json.dumps(data))
-        other["policy"]["extra_state"] = args.extra_state.split(",")
-        variants.append((f"extra_state {args.extra_state}", scenario_from_dict(other, f"{source} (variant)"), None))
+        extra = Override("policy.extra_state", args.extra_state.split(","))
+        variant = apply(data, [extra], source)  # the same variant hil sweep --set would make
+        variants.append((f"extra_state {args.extra_state}", scenario_from_dict(variant, f"{source} (variant)"), None))
     print(f"{args.run.name}, training {args.training} (the dives before episode {flown[0]}): mean one-step error "
           f"(predicted - flown) past {args.after:g} s")
     with threadpool_limits(limits=1, user_api="blas"):  # as the campaign trains

@@ -270,7 +270,7 @@ def training_data(root: Path, spec: LearningSpec, *, before: int | None = None) 
     parts = [run_dataset(logs("tests/*-policy.mcap"), spec, max_per_log=spec.horizon)]
     if pid_run is not None:
         # The PID baseline is a real dive of the same vehicle, the only one that leaves the surface
-        # and reaches cruise before any policy does: its first two training horizons (start, dive,
+        # and reaches cruise before any policy does: its first training horizons (start, dive,
         # acceleration) teach the model how the fins act at speed.
         parts.append((pid_head, pid_run[1]))
     for more, more_infos in parts:
