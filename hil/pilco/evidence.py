@@ -86,16 +86,35 @@ def fitc_negative_log_evidence(raw: Any, x: Any, y: Any, z: Any, input_std: Any,
     Uses ``Q + Lambda`` with ``Q = Knm Kmm^-1 Kmn`` and ``Lambda = diag(Knn - Q) + sn2``; the
     Woodbury form costs O(n m^2).
     """
+    return _sparse_negative_log_evidence(raw, x, y, z, input_std, curb, titsias=False)
+
+
+def vfe_negative_log_evidence(raw: Any, x: Any, y: Any, z: Any, input_std: Any, curb: Curb) -> Any:
+    """Titsias' variational bound (VFE), negated, plus the curb: ``Q + sn2 I`` and the penalty
+    ``tr(Knn - Q) / (2 sn2)``, at the same O(n m^2).
+
+    FITC's ``Lambda`` can absorb the noise in ``diag(Knn - Q)``, so its evidence tends to learn too
+    little noise and too much confidence where the inducing inputs are sparse (Bauer, van der Wilk
+    and Rasmussen 2016); the bound's trace term prices what the inducing inputs do not explain instead.
+    """
+    return _sparse_negative_log_evidence(raw, x, y, z, input_std, curb, titsias=True)
+
+
+def _sparse_negative_log_evidence(raw: Any, x: Any, y: Any, z: Any, input_std: Any, curb: Curb, *,
+                                  titsias: bool) -> Any:
     ls, sf2, sn2 = unpack_raw(raw, curb)
     n = x.shape[0]
     lm = cholesky(se_ard(z, z, ls, sf2))
     v = tri_solve(lm, se_ard(z, x, ls, sf2))  # (m, n)
-    lam = jnp.maximum(sf2 - jnp.sum(v * v, 0), 0.0) + sn2
+    unexplained = jnp.maximum(sf2 - jnp.sum(v * v, 0), 0.0)  # diag(Knn - Q)
+    lam = jnp.full(n, sn2) if titsias else unexplained + sn2
     vl = v / jnp.sqrt(lam)
     la = cholesky(jnp.eye(z.shape[0]) + vl @ vl.T)
     c = tri_solve(la, vl @ (y / jnp.sqrt(lam)))
     quad = jnp.sum(y * y / lam) - c @ c
     nlml = 0.5 * quad + 0.5 * jnp.sum(jnp.log(lam)) + half_logdet(la) + 0.5 * n * np.log(2.0 * np.pi)
+    if titsias:
+        nlml = nlml + 0.5 * jnp.sum(unexplained) / sn2
     return nlml + curb_penalty(ls, sf2, sn2, input_std, curb)
 
 

@@ -15,6 +15,7 @@ from hil.pilco.errors import ConfigError, NonFiniteError
 from hil.pilco.evidence import (
     Curb,
     fitc_negative_log_evidence,
+    vfe_negative_log_evidence,
     negative_log_evidence_np,
     pack_raw,
     unpack_raw,
@@ -24,7 +25,10 @@ from hil.pilco.linalg import cho_solve_np, cholesky_np
 from hil.pilco.posterior import GPPosterior, predict_np
 from hil.pilco.sparse import fitc_posterior, select_inducing
 
-_fitc_vg = jax.jit(jax.value_and_grad(fitc_negative_log_evidence), static_argnames=("curb",))
+_SPARSE_VG = {
+    "fitc": jax.jit(jax.value_and_grad(fitc_negative_log_evidence), static_argnames=("curb",)),
+    "vfe": jax.jit(jax.value_and_grad(vfe_negative_log_evidence), static_argnames=("curb",)),
+}
 
 
 @dataclass(frozen=True)
@@ -43,7 +47,8 @@ class GPFitConfig:
     ``restarts`` random restarts are run besides the initial point; the best final evidence wins.
     Above ``sparse_threshold`` points the model is FITC with ``n_inducing`` inducing inputs, and
     hyperparameters come from the full evidence on ``n_inducing`` points (``sparse_evidence="subset"``,
-    fast) or from the FITC evidence on all points (``"fitc"``).
+    fast), from the FITC evidence on all points (``"fitc"``) or from Titsias' variational bound on
+    all points (``"vfe"``; :func:`hil.pilco.evidence.vfe_negative_log_evidence`).
     """
 
     restarts: int = 2
@@ -164,7 +169,8 @@ def _objective(
     """Value-and-gradient of one output's objective: FITC evidence (JAX) or full evidence (LAPACK)."""
     if z is not None:
         xa, ya, za, sa = jnp.asarray(x), jnp.asarray(y), jnp.asarray(z), jnp.asarray(input_std)
-        return lambda r: _fitc_vg(jnp.asarray(r), xa, ya, za, sa, curb=cfg.curb)
+        vg = _SPARSE_VG[cfg.sparse_evidence]
+        return lambda r: vg(jnp.asarray(r), xa, ya, za, sa, curb=cfg.curb)
     return lambda r: negative_log_evidence_np(r, x, y, input_std, cfg.curb)
 
 
@@ -195,8 +201,8 @@ def _fit_gp(x: np.ndarray, y: np.ndarray, cfg: GPFitConfig, init: GPHyperparamet
     y = np.asarray(y, dtype=np.float64)
     if x.ndim != 2 or y.ndim != 2 or x.shape[0] != y.shape[0] or x.shape[0] < 2:
         raise ConfigError(f"fit_gp needs x (n, D) and y (n, E) with n >= 2, got {x.shape} and {y.shape}")
-    if cfg.sparse_evidence not in ("subset", "fitc"):
-        raise ConfigError(f"sparse_evidence must be 'subset' or 'fitc', got {cfg.sparse_evidence!r}")
+    if cfg.sparse_evidence not in ("subset", *_SPARSE_VG):
+        raise ConfigError(f"sparse_evidence must be 'subset', 'fitc' or 'vfe', got {cfg.sparse_evidence!r}")
     t0 = time.perf_counter()
     n, d = x.shape
     e = y.shape[1]
@@ -206,7 +212,7 @@ def _fit_gp(x: np.ndarray, y: np.ndarray, cfg: GPFitConfig, init: GPHyperparamet
     z = select_inducing(x, cfg.n_inducing, seed=cfg.seed) if sparse else None
     input_std = np.maximum(x.std(0), 1e-6)
     xs, ys, zs = x, y, None
-    if sparse and cfg.sparse_evidence == "fitc":
+    if sparse and cfg.sparse_evidence in _SPARSE_VG:
         zs = z
     elif sparse:  # hyperparameters from a subset: full evidence at O(m^3) instead of FITC at O(n m^2)
         idx = rng.choice(n, size=min(cfg.n_inducing, n), replace=False)
