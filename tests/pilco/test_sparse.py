@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from hil.pilco._jax import jnp
+from hil.pilco.evidence import Curb, negative_log_evidence, pack_raw, vfe_negative_log_evidence
 from hil.pilco.gp import GPFitConfig, GPHyperparameters, fit_gp, full_posterior
 from hil.pilco.moments import gp_moments_jit
 from hil.pilco.posterior import predict_np
@@ -70,14 +72,14 @@ def test_fit_switches_to_fitc_above_threshold() -> None:
         assert np.sqrt(np.mean((model.predict(xt)[0] - small.predict(xt)[0]) ** 2)) < 0.1
 
 
-def test_fitc_evidence_learns_the_noise_a_subset_misses() -> None:
+def test_sparse_evidence_learns_the_noise_a_subset_misses() -> None:
     # Most points in one dense regime (a vehicle's hold), a few spread wide (its transients). On the
-    # FITC evidence of every point the noise learned is the data's on each draw; on the full
+    # FITC evidence or Titsias' bound of every point the noise learned is the data's on each draw; on the full
     # evidence of a random n_inducing of them (the default, "subset") it is left to the draw.
     def f(x: np.ndarray) -> np.ndarray:
         return np.sin(2 * x[:, :1]) + 0.3 * x[:, 1:2]
 
-    noise: dict[str, list[float]] = {"fitc": [], "subset": []}
+    noise: dict[str, list[float]] = {"fitc": [], "vfe": [], "subset": []}
     for seed in range(6):
         rng = np.random.default_rng(seed)
         x = np.vstack([rng.normal(0.0, 0.15, (900, 2)), rng.uniform(-3, 3, (100, 2))])
@@ -88,7 +90,24 @@ def test_fitc_evidence_learns_the_noise_a_subset_misses() -> None:
             assert model.kind == "fitc"
             found.append(float(model.hyper.noise_var[0]))
     assert np.allclose(noise["fitc"], 0.05**2, rtol=0.15), noise
+    assert np.allclose(noise["vfe"], 0.05**2, rtol=0.15), noise
     assert not np.allclose(noise["subset"], 0.05**2, rtol=0.15), noise
+
+
+def test_vfe_is_a_bound_on_the_evidence_exact_with_every_point() -> None:
+    # Titsias' bound: with every training input inducing it is the full GP's evidence; with fewer it
+    # is never above it, and the gap shrinks as inducing inputs are added.
+    rng = np.random.default_rng(25)
+    x, y = toy_data(rng, 150, 2, 1)
+    curb, std = Curb(), jnp.asarray(x.std(0))
+    xa, ya = jnp.asarray(x), jnp.asarray(y[:, 0])
+    for ls, sf2, sn2 in ((np.array([1.0, 1.4]), 1.0, 1e-2), (np.array([0.3, 0.5]), 0.5, 1e-3)):
+        raw = jnp.asarray(pack_raw(ls, sf2, sn2, curb))
+        exact = float(negative_log_evidence(raw, xa, ya, jnp.ones(len(x)), std, curb))
+        assert float(vfe_negative_log_evidence(raw, xa, ya, xa, std, curb)) == pytest.approx(exact, abs=1e-5)
+        gaps = [float(vfe_negative_log_evidence(raw, xa, ya, jnp.asarray(select_inducing(x, m, seed=0)), std, curb))
+                - exact for m in (10, 40, 120)]
+        assert all(g > 0 for g in gaps) and gaps[0] > gaps[1] > gaps[2], gaps
 
 
 def test_select_inducing_spreads_points() -> None:
