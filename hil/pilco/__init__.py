@@ -34,6 +34,7 @@ _EXPORTS = {
     "negative_log_evidence": "evidence",
     "negative_log_evidence_np": "evidence",
     "fitc_negative_log_evidence": "evidence",
+    "vfe_negative_log_evidence": "evidence",
     "GPPosterior": "posterior",
     "fitc_posterior": "sparse",
     "select_inducing": "sparse",

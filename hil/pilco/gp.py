@@ -15,10 +15,10 @@ from hil.pilco.errors import ConfigError, NonFiniteError
 from hil.pilco.evidence import (
     Curb,
     fitc_negative_log_evidence,
-    vfe_negative_log_evidence,
     negative_log_evidence_np,
     pack_raw,
     unpack_raw,
+    vfe_negative_log_evidence,
 )
 from hil.pilco.kernels import se_ard
 from hil.pilco.linalg import cho_solve_np, cholesky_np

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from hil.pilco._jax import jnp
-from hil.pilco.evidence import Curb, negative_log_evidence, pack_raw, vfe_negative_log_evidence
+from hil.pilco.evidence import (
+    Curb,
+    negative_log_evidence,
+    pack_raw,
+    vfe_negative_log_evidence,
+)
 from hil.pilco.gp import GPFitConfig, GPHyperparameters, fit_gp, full_posterior
 from hil.pilco.moments import gp_moments_jit
 from hil.pilco.posterior import predict_np
