@@ -48,7 +48,8 @@ class GPFitConfig:
     Above ``sparse_threshold`` points the model is FITC with ``n_inducing`` inducing inputs, and
     hyperparameters come from the full evidence on ``n_inducing`` points (``sparse_evidence="subset"``,
     fast), from the FITC evidence on all points (``"fitc"``) or from Titsias' variational bound on
-    all points (``"vfe"``; :func:`hil.pilco.evidence.vfe_negative_log_evidence`).
+    all points (``"vfe"``; :func:`hil.pilco.evidence.vfe_negative_log_evidence`). The posterior is
+    FITC's whichever fitted the hyperparameters.
     """
 
     restarts: int = 2
@@ -166,7 +167,7 @@ def _minimise(
 def _objective(
     cfg: GPFitConfig, x: np.ndarray, y: np.ndarray, z: np.ndarray | None, input_std: np.ndarray
 ) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
-    """Value-and-gradient of one output's objective: FITC evidence (JAX) or full evidence (LAPACK)."""
+    """Value-and-gradient of one output's objective: a sparse evidence on ``z`` (JAX) or the full evidence (LAPACK)."""
     if z is not None:
         xa, ya, za, sa = jnp.asarray(x), jnp.asarray(y), jnp.asarray(z), jnp.asarray(input_std)
         vg = _SPARSE_VG[cfg.sparse_evidence]

@@ -1,4 +1,4 @@
-"""FITC: equal to the full GP when inducing = training inputs, close with fewer, exact moments."""
+"""FITC: equal to the full GP when inducing = training inputs, close with fewer, exact moments; Titsias' bound."""
 
 from __future__ import annotations
 
