@@ -25,7 +25,7 @@ class FeatureController:
     def __init__(self, spec: LearningSpec, phase: str = "train") -> None:
         self.spec = spec
         self.phase = phase
-        self.guidance = spec.scenario.make_guidance(phase)
+        self.guidance = spec.scenario.make_guidance(phase, for_policy=True)
         self._internals: dict[str, float] = {}
         self._prev_action = spec.actions.neutral()
         self._lag = spec.actions.neutral()

@@ -28,6 +28,7 @@ from hil.learning.spec import (
     saturating_cost,
 )
 from hil.logs import EpisodeLog, LogError, read_episode
+from hil.navstate import NavState
 
 
 @dataclass(frozen=True)
@@ -126,9 +127,9 @@ def _feature_columns(log: EpisodeLog, spec: LearningSpec) -> dict[str, np.ndarra
     """Each learned feature per controller tick, or None when the log cannot provide them all.
 
     A learning dive logs ``x.<name>``. Any other dive (the PID baseline) is a real dive of the same
-    vehicle: its guidance errors are in its controller internals under their own names, and state
-    fields (``q``, ``z``...) come from the filtered navigation state at the tick's time stamp.
-    ``prev.``/``lag.`` features are filled in from the applied commands by the caller.
+    vehicle: its guidance errors are the policy's guidance replayed on its filtered navigation state
+    (:func:`replayed_errors`), and state fields (``q``, ``z``...) are that state at the tick's time
+    stamp. ``prev.``/``lag.`` features are filled in from the applied commands by the caller.
     """
     internals = log.controller_internals
     if not internals or "t_s" not in internals:
@@ -136,19 +137,49 @@ def _feature_columns(log: EpisodeLog, spec: LearningSpec) -> dict[str, np.ndarra
     t_x = np.asarray(internals["t_s"], float)
     filtered = log.telemetry_filtered
     at = {float(t): i for i, t in enumerate(np.asarray(filtered.get("t_s", []), float))}
+    learning = any(k.startswith("x.") for k in internals)
+    errors = {} if learning else replayed_errors(log, spec, t_x)
     out: dict[str, np.ndarray] = {}
     for name in spec.state_names:
         if is_computed(name):
             out[name] = np.full(len(t_x), np.nan)
         elif f"x.{name}" in internals:
             out[name] = np.asarray(internals[f"x.{name}"], float)
-        elif name in internals:
-            out[name] = np.asarray(internals[name], float)
+        elif name in errors:
+            out[name] = errors[name]
         elif name in filtered:
             col = np.asarray(filtered[name], float)
             out[name] = np.array([col[at[float(t)]] if float(t) in at else np.nan for t in t_x])
         else:
             return None
+    return out
+
+
+def replayed_errors(log: EpisodeLog, spec: LearningSpec, t_s: np.ndarray) -> dict[str, np.ndarray]:
+    """The policy state's guidance errors at times ``t_s`` of a dive another controller flew: the
+    policy's guidance on the dive's course (its ``phase``), stepped through the dive's filtered
+    navigation state (NaN at a tick without one; empty without a filtered state).
+
+    Not the controller's own internals of the same name: a baseline may define them otherwise (the
+    depth PID's ``e_theta`` is against its depth loop's pitch demand, the guidance's against the
+    elevation toward the target), and the path's policy guidance may have its own LOS gains.
+    """
+    filtered = log.telemetry_filtered
+    if not all(k in filtered for k in ("t_s", *NavState.FIELDS)):
+        return {}
+    names = [n for n in spec.state_names if n in spec.scenario.task.guidance_states]
+    guidance = spec.scenario.make_guidance(str((log.metadata or {}).get("phase") or "test"), for_policy=True)
+    guidance.reset()
+    at = {float(t): i for i, t in enumerate(np.asarray(filtered["t_s"], float))}
+    rows = np.column_stack([np.asarray(filtered[k], float) for k in NavState.FIELDS])
+    out = {n: np.full(len(t_s), np.nan) for n in names}
+    for j, t in enumerate(np.asarray(t_s, float)):
+        i = at.get(float(t))
+        if i is None:
+            continue
+        errors = guidance.update(float(t), NavState.from_array(rows[i])).errors()
+        for n in names:
+            out[n][j] = errors[n]
     return out
 
 

@@ -167,8 +167,11 @@ class Scenario:
         """
         return self.training.duration_s if _phase(phase) == "train" else self.task.test_duration_s(self)
 
-    def make_guidance(self, phase: str = "test") -> Guidance:
-        """The kind's guidance law on the ``phase`` ("test" or "train") course."""
+    def make_guidance(self, phase: str = "test", *, for_policy: bool = False) -> Guidance:
+        """The kind's guidance law on the ``phase`` ("test" or "train") course: the baselines' or,
+        ``for_policy``, the one whose errors a learned policy's state holds."""
+        if for_policy:
+            return self.task.make_policy_guidance(self, _phase(phase))
         return self.task.make_guidance(self, _phase(phase))
 
     def make_controller(self, kind: str = "pid", phase: str = "test") -> Controller:

@@ -129,7 +129,7 @@ def test_a_pid_dive_gives_the_same_features_from_its_guidance_and_filter(pid_log
     data = episode_data(pid_log, spec, smooth=False)
     assert data.states.shape == (40, 6) and data.transitions == 39, data.note
     pid = log.controller_internals
-    assert np.allclose(data.states[:, 1], np.asarray(pid["e_theta"])[:40]), "guidance errors from the PID's internals"
+    assert np.allclose(data.states[:, 1], np.asarray(pid["e_theta"])[:40]), "waypoint: the replayed e_theta is the PID's own"
     assert np.allclose(data.states[:, 3], np.asarray(log.telemetry_filtered["q"])[:40]), "q from the filtered state"
     assert np.allclose(data.states[1:, 5], data.actions[:-1, 0]) and data.actions[:, 0].max() > 0.5
     (x, _, _), _ = run_dataset([pid_log], spec, head=10)

@@ -71,6 +71,11 @@ class TaskKind(ABC):
     def make_guidance(self, sc: Scenario, phase: str = "test") -> Guidance:
         """The guidance law on the ``phase`` ("test" or "train") course."""
 
+    def make_policy_guidance(self, sc: Scenario, phase: str = "test") -> Guidance:
+        """The guidance law whose errors a learned policy's state holds, on the ``phase`` course: by
+        default the baselines' own (:meth:`make_guidance`)."""
+        return self.make_guidance(sc, phase)
+
     @abstractmethod
     def make_controller(self, sc: Scenario, kind: str, phase: str = "test") -> Controller:
         """The baseline controller ``kind`` (one of :attr:`controllers`), fresh, on the ``phase`` course."""

@@ -21,13 +21,15 @@ from hil.scenario.types import Scenario, ScenarioError
 @dataclass(frozen=True)
 class PathCourse:
     """The ``[path]`` and ``[los]`` sections: a helix with a linear ramp w(t) over ``duration_s`` (s),
-    the LOS gains and the cap on the desired speed (m/s)."""
+    the LOS gains, the cap on the desired speed (m/s), and the LOS gains of a learned policy's state
+    (``[los.policy]``, each key defaulting to ``[los]``'s; the LOS-PID always flies ``gains``)."""
 
     helix: Helix
     ramp: LinearRamp
     duration_s: float
     gains: LosGains
     max_speed_m_s: float
+    policy_gains: LosGains | None = None
 
     def timed_path(self) -> TimedPath:
         """The helix with its time law."""
@@ -57,17 +59,17 @@ class PathTask(TaskKind):
                 center_m=sec.vector("center_m", 2, default=[0.0, 0.0]),  # type: ignore[arg-type]
             )  # fmt: skip
             ramp = LinearRamp(sec.num("ramp_slope_per_s", positive=True), sec.num("w0", 0.0))
-            gains = LosGains(
-                k_x=los.num("k_x", lo=0.0), k_y=los.num("k_y", lo=0.0), k_z=los.num("k_z", lo=0.0),
-                delta_y_m=los.num("delta_y_m", positive=True), delta_z_m=los.num("delta_z_m", positive=True),
-                steering=los.text("steering", "atan", choices=("atan", "tanh")),
-            )  # fmt: skip
+            gains = _read_gains(los)
+            learner = los.sub("policy", required=False)
+            policy_gains = None if learner is None else _read_gains(learner, gains)
             course = PathCourse(helix, ramp, sec.num("duration_s", positive=True), gains,
-                                los.num("max_speed_m_s", positive=True))
+                                los.num("max_speed_m_s", positive=True), policy_gains)
         except GuidanceError as exc:
             raise ScenarioError(f"{sec.source}: [path]/[los]: {exc}") from exc
         sec.close()
         los.close()
+        if learner is not None:
+            learner.close()
         return course
 
     def check(self, sc: Scenario) -> None:
@@ -83,6 +85,11 @@ class PathTask(TaskKind):
         """LOS path tracking (the same path for training and test: the training dive is its start)."""
         c = sc.course
         return LosPathTracking(c.timed_path(), c.gains, c.max_speed_m_s)
+
+    def make_policy_guidance(self, sc: Scenario, phase: str = "test") -> LosPathTracking:
+        """LOS path tracking with ``[los.policy]``'s gains, where the file has them."""
+        c = sc.course
+        return LosPathTracking(c.timed_path(), c.policy_gains or c.gains, c.max_speed_m_s)
 
     def make_controller(self, sc: Scenario, kind: str, phase: str = "test") -> Controller:
         """``pid``: the authors' LOS-PID with feed-forward; ``pid-autopilot``: LOS on the waypoint autopilot."""
@@ -111,6 +118,18 @@ class PathTask(TaskKind):
         """A full run (no abort) no worse than the PID's."""
         rmse, pid_rmse = metrics.get("rmse_m"), (baseline or {}).get("rmse_m")
         return result.abort is None and rmse is not None and pid_rmse is not None and rmse <= pid_rmse
+
+
+def _read_gains(sec: Section, base: LosGains | None = None) -> LosGains:
+    """LOS gains from ``sec``; a key it lacks is ``base``'s (required without one)."""
+    def num(key: str, **bound: Any) -> float:
+        return sec.num(key, **bound) if base is None else sec.num(key, getattr(base, key), **bound)
+
+    return LosGains(
+        k_x=num("k_x", lo=0.0), k_y=num("k_y", lo=0.0), k_z=num("k_z", lo=0.0),
+        delta_y_m=num("delta_y_m", positive=True), delta_z_m=num("delta_z_m", positive=True),
+        steering=sec.text("steering", base.steering if base else "atan", choices=("atan", "tanh")),
+    )  # fmt: skip
 
 
 TASK = PathTask()
