@@ -138,7 +138,7 @@ def _feature_columns(log: EpisodeLog, spec: LearningSpec) -> dict[str, np.ndarra
     filtered = log.telemetry_filtered
     at = {float(t): i for i, t in enumerate(np.asarray(filtered.get("t_s", []), float))}
     learning = any(k.startswith("x.") for k in internals)
-    errors = {} if learning else replayed_errors(log, spec, t_x)
+    errors = {} if learning else replayed_errors(log, spec, t_x, at)
     out: dict[str, np.ndarray] = {}
     for name in spec.state_names:
         if is_computed(name):
@@ -155,10 +155,12 @@ def _feature_columns(log: EpisodeLog, spec: LearningSpec) -> dict[str, np.ndarra
     return out
 
 
-def replayed_errors(log: EpisodeLog, spec: LearningSpec, t_s: np.ndarray) -> dict[str, np.ndarray]:
+def replayed_errors(log: EpisodeLog, spec: LearningSpec, t_s: np.ndarray,
+                    at: dict[float, int]) -> dict[str, np.ndarray]:
     """The policy state's guidance errors at times ``t_s`` of a dive another controller flew: the
     policy's guidance on the dive's course (its ``phase``), stepped through the dive's filtered
-    navigation state (NaN at a tick without one; empty without a filtered state).
+    navigation state (NaN at a tick without one; empty without a filtered state). ``at``: the
+    filtered state's row by time stamp.
 
     Not the controller's own internals of the same name: a baseline may define them otherwise (the
     depth PID's ``e_theta`` is against its depth loop's pitch demand, the guidance's against the
@@ -170,7 +172,6 @@ def replayed_errors(log: EpisodeLog, spec: LearningSpec, t_s: np.ndarray) -> dic
     names = [n for n in spec.state_names if n in spec.scenario.task.guidance_states]
     guidance = spec.scenario.make_guidance(str((log.metadata or {}).get("phase") or "test"), for_policy=True)
     guidance.reset()
-    at = {float(t): i for i, t in enumerate(np.asarray(filtered["t_s"], float))}
     rows = np.column_stack([np.asarray(filtered[k], float) for k in NavState.FIELDS])
     out = {n: np.full(len(t_s), np.nan) for n in names}
     for j, t in enumerate(np.asarray(t_s, float)):
