@@ -432,22 +432,24 @@ def test_start_heading_spread_is_drawn_per_seed_and_leaves_positions_alone() -> 
 
 
 def test_the_controller_computes_the_lag_the_dataset_recomputes(tmp_path: Path) -> None:
-    """The online recurrence (controller) and the offline one (memory_columns) agree on the same actions."""
+    """The online recurrence (controller) and the offline one (memory_columns) agree on the same actions,
+    for the propeller's lag and a fin's (a policy's memory of its own elevator, docs/learning.md)."""
     from hil.learning.spec import memory_columns
 
     sc = load_scenario("waypoint")
-    lagged = learning_spec(sc, load_envelope())
-    assert "lag.propeller_rpm" in lagged.state_names
+    lagged = learning_spec(sc, load_envelope(), extra_state=("q", "r", "lag.propeller_rpm", "lag.elevator_rad"))
+    assert {"lag.propeller_rpm", "lag.elevator_rad"} <= set(lagged.state_names)
     path = tmp_path / "lag.mcap"
     asyncio.run(run_dive(make_link("sil:", scenario=sc, seed=5), ExploreController(lagged, seed=5),
                          tightened_by(load_envelope(), sc.envelope), rate_hz=sc.control_rate_hz, duration_s=6.0,
                          log_path=path, metadata={}, nav_noise=NavNoise.uniform(sc.noise_variance)))
     internals = read_episode(path).controller_internals
     requested = np.stack([np.asarray(internals[f"a.{n}"], float) for n in lagged.actions.names], axis=1)
-    online = np.asarray(internals["x.lag.propeller_rpm"], float)
-    offline = memory_columns(requested, lagged)["lag.propeller_rpm"]
-    assert len(online) == 30 and np.ptp(online) > 0.2
-    np.testing.assert_allclose(online, offline, atol=1e-12)
+    offline = memory_columns(requested, lagged)
+    for name in ("lag.propeller_rpm", "lag.elevator_rad"):
+        online = np.asarray(internals[f"x.{name}"], float)
+        assert len(online) == round(6.0 * sc.control_rate_hz) and np.ptp(online) > 0.05, name
+        np.testing.assert_allclose(online, offline[name], atol=1e-12, err_msg=name)
 
 
 def test_a_training_without_a_wall_clock_cap_repeats_exactly(explore_log: Path, spec) -> None:  # type: ignore[no-untyped-def]
