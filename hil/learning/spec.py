@@ -90,6 +90,8 @@ class LearningSpec:
         policy_squash: the saturation of the policy's output (the scenario's [policy] policy_squash).
         policy_mask: (F, Dp) which policy inputs each action's linear gains may use (the scenario's
             [policy] channels; None: all).
+        policy_signs: (F, Dp) +1 / -1 for a gain held at or above / at or below zero (a channel's
+            ``+name`` / ``-name``), 0 free; None: all free.
         policy_inputs: the state entries the policy sees (None: all). The rest is there for the
             dynamics model only: z, for the free surface, is needed to predict the first seconds of a
             dive from the surface, but a policy fed z meets on the test course depths it never flew.
@@ -120,6 +122,7 @@ class LearningSpec:
     bias_limit: tuple[tuple[float, float], ...] | float = float(np.pi / 2)
     policy_squash: str = "sin"
     policy_mask: tuple[tuple[bool, ...], ...] | None = None
+    policy_signs: tuple[tuple[int, ...], ...] | None = None
     policy_bounds: tuple[float, ...] = ()
 
     @property
@@ -231,6 +234,10 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
             if missing:
                 raise LearningSpecError(f"{scenario.source}: channels: {action} uses {missing}, not among the policy's inputs {seen}")
         mask = tuple(tuple(n in chan[a] if a in chan else True for n in seen) for a in pol.actions)
+    signs = None
+    if channels is not None and pol.gain_signs:
+        held = {(a, n): sign for a, n, sign in pol.gain_signs}
+        signs = tuple(tuple(held.get((a, n), 0) for n in seen) for a in pol.actions)
     return LearningSpec(
         scenario=scenario,
         envelope=envelope,
@@ -252,6 +259,7 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         bias_limit=pol.bias_limit_rad if pol.bias_limit_rad is not None else float(np.pi / 2),
         policy_squash=pol.policy_squash,
         policy_mask=mask,
+        policy_signs=signs,
         policy_bounds=policy_bounds,
     )
 

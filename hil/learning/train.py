@@ -135,6 +135,7 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         policy_time_budget=time_budget_s, policy_restarts=POLICY_RESTARTS, linear_bias_limit=spec.bias_limit,
         obs_noise=obs_noise, extra_starts=extra_starts, noise_gain_limit=NOISE_GAIN_LIMIT, policy_squash=spec.policy_squash,
         linear_mask=None if spec.policy_mask is None else np.array(spec.policy_mask, bool),
+        linear_signs=None if spec.policy_signs is None else np.array(spec.policy_signs, float),
         revive_saturated=recipe.revive_saturated,
         gp=GPFitConfig(restarts=gp_restarts, sparse_threshold=spec.sparse_limit, n_inducing=min(spec.n_inducing, spec.sparse_limit), seed=seed),
     )  # fmt: skip

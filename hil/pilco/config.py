@@ -72,6 +72,9 @@ class PilcoConfig:
             (the GP's mean is smooth in the action), and in flight they cost speed.
         linear_mask: (F, Dp) booleans, the linear policy's gains allowed to be non-zero (None: all),
             e.g. one control channel per action, as an autopilot's loops are.
+        linear_signs: (F, Dp) of +1, -1, 0: the linear policy's gains held at or above zero, at or
+            below zero, or free (None: all free), e.g. the signs an autopilot's loops have: a
+            propeller that speeds up when behind. The search's bounds keep them there.
         revive_saturated: before each improvement, a linear policy's action whose pre-squash output
             lies beyond the clipped sine's peak, on one side, all along the predicted rollout is redrawn
             (``PilcoLearner.revive_saturated``): the squash is flat there, and the optimiser gets no
@@ -115,6 +118,7 @@ class PilcoConfig:
     extra_starts: tuple[tuple[Any, Any], ...] = ()
     noise_gain_limit: float | None = None
     linear_mask: Any = None
+    linear_signs: Any = None
     revive_saturated: bool = False
     pad_step: int = 64
     seed: int = 0

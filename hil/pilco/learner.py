@@ -222,7 +222,9 @@ class PilcoLearner:
         params = self.policy.draw(self.rng, *self._init_inputs, restart=restart,
                                   lengthscales=self.config.policy_lengthscales,
                                   bias_limit=self.config.linear_bias_limit, data=data)
-        return self._masked(params)
+        params = self._masked(params)
+        bounds = self._bounds()  # e.g. a gain held to its sign (linear_signs) from the first draw on
+        return params if bounds is None else self.policy.unflatten(np.clip(self.policy.flatten(params), *bounds))
 
     def _masked(self, params: Params) -> Params:
         """The parameters with the entries outside ``linear_mask`` set to zero (a linear policy's)."""
@@ -337,7 +339,7 @@ class PilcoLearner:
                 # |W_fj| <= min(gain_limit / std_j, noise_gain_limit / noise_sd_j), as one input scale
                 scale = np.maximum(scale, noise_sd * self.config.linear_gain_limit / self.config.noise_gain_limit)
         return self.policy.bounds(scale, self.config.linear_gain_limit, self.config.linear_bias_limit,
-                                  self.config.linear_mask)
+                                  self.config.linear_mask, self.config.linear_signs)
 
     def _retried(self, run: Any, ok: Any = None) -> Any:
         """``run(arrays)`` at the current covariance jitter, then at each larger one of

@@ -90,7 +90,7 @@ class _PolicyBase:
         return params
 
     def bounds(self, input_scale: np.ndarray, gain_limit: float | None, bias_limit: Any,
-               mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+               mask: np.ndarray | None, signs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
         """Flat (low, high) box for the optimiser, or None (unbounded)."""
         return None
 
@@ -250,9 +250,10 @@ class LinearPolicy(_PolicyBase):
         return {**params, "weights": np.where(self._mask(mask), np.asarray(params["weights"], float), 0.0)}
 
     def bounds(self, input_scale: np.ndarray | None, gain_limit: float | None, bias_limit: Any,
-               mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+               mask: np.ndarray | None, signs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
         """:meth:`param_bounds` (when ``gain_limit`` and ``input_scale`` are given), with the gains
-        outside ``mask`` pinned at zero; None if nothing is bounded."""
+        outside ``mask`` pinned at zero and each gain of ``signs`` (F, Dp: +1 at least zero, -1 at
+        most zero, 0 either) on its side of zero; None if nothing is bounded."""
         n = self.n_params
         low, high = np.full(n, -np.inf), np.full(n, np.inf)
         if gain_limit is not None and input_scale is not None:
@@ -260,6 +261,13 @@ class LinearPolicy(_PolicyBase):
         if mask is not None:
             free = self.flatten({"weights": self._mask(mask).astype(float), "bias": np.ones(self.action_dim)}) > 0
             low, high = np.where(free, low, 0.0), np.where(free, high, 0.0)
+        if signs is not None:
+            sign = np.asarray(signs, float)
+            if sign.shape != (self.action_dim, self.input_dim) or not np.all(np.isin(sign, (-1.0, 0.0, 1.0))):
+                raise ConfigError(f"linear_signs must be ({self.action_dim}, {self.input_dim}) entries of -1, 0, +1, "
+                                  f"got shape {sign.shape}")
+            flat = self.flatten({"weights": sign, "bias": np.zeros(self.action_dim)})
+            low, high = np.where(flat > 0, np.maximum(low, 0.0), low), np.where(flat < 0, np.minimum(high, 0.0), high)
         if not (np.isfinite(low).any() or np.isfinite(high).any()):
             return None
         return low, high

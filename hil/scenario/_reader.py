@@ -239,19 +239,25 @@ def _table(sec: Section, key: str, entries: str) -> dict[str, Any]:
     return value
 
 
-def _read_channels(sec: Section, actions: tuple[str, ...], allowed: tuple[str, ...]) -> tuple[tuple[str, tuple[str, ...]], ...]:
-    """``channels = {action = [input names]}``: the inputs each named action's gains may use."""
-    out = []
+def _read_channels(sec: Section, actions: tuple[str, ...], allowed: tuple[str, ...]
+                   ) -> tuple[tuple[tuple[str, tuple[str, ...]], ...], tuple[tuple[str, str, int], ...]]:
+    """``channels = {action = [input names]}``: the inputs each named action's gains may use, and
+    the gains held to a sign: a name written ``+name`` (gain >= 0) or ``-name`` (gain <= 0)."""
+    out, signs = [], []
     for action, names in _table(sec, "channels", "action = [input names]").items():
         if action not in actions:
             raise sec.fail("channels", f"unknown action {action!r} (actions: {', '.join(actions)})")
         if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
             raise sec.fail("channels", f"{action}: expected a non-empty list of input names, got {names!r}")
-        unknown = [n for n in names if n not in allowed]
+        bare = [n[1:] if n[:1] in "+-" else n for n in names]
+        unknown = [n for n, b in zip(names, bare) if b not in allowed]
         if unknown:
             raise sec.fail("channels", f"{action}: unknown input(s) {', '.join(map(repr, unknown))}")
-        out.append((action, tuple(names)))
-    return tuple(out)
+        if len(set(bare)) < len(bare):
+            raise sec.fail("channels", f"{action}: an input is named twice in {names!r}")
+        out.append((action, tuple(bare)))
+        signs += [(action, b, 1 if n[0] == "+" else -1) for n, b in zip(names, bare) if n[:1] in "+-"]
+    return tuple(out), tuple(signs)
 
 
 def _read_input_bounds(sec: Section, allowed: tuple[str, ...]) -> tuple[tuple[str, float], ...]:
@@ -271,6 +277,7 @@ def _read_policy(sec: Section, guidance_states: tuple[str, ...]) -> PolicySpec:
     state = sec.names("state", guidance_states)
     actions = sec.names("actions", ACTION_NAMES)
     memory = tuple(f"{memory}.{a}" for memory in ("prev", "lag") for a in actions) + tuple(f"int.{n}" for n in state)
+    channels = _read_channels(sec, actions, state + EXTRA_STATE_NAMES + memory) if sec.has("channels") else None
     spec = PolicySpec(
         state_names=state, actions=actions,
         action_min=sec.vector("action_min", len(actions)), action_max=sec.vector("action_max", len(actions)),
@@ -284,7 +291,8 @@ def _read_policy(sec: Section, guidance_states: tuple[str, ...]) -> PolicySpec:
         action_lag_s=sec.num("action_lag_s", 1.0, positive=True),
         bias_limit_rad=_read_bias_limit(sec, len(actions)) if sec.has("bias_limit_deg") else None,
         policy_squash=sec.text("policy_squash", "sin", choices=("sin", "sat", "sin_clip")),
-        channels=_read_channels(sec, actions, state + EXTRA_STATE_NAMES + memory) if sec.has("channels") else None,
+        channels=channels[0] if channels else None,
+        gain_signs=channels[1] if channels else (),
         cost_widths=_read_cost_widths(sec, len(state)),
         input_bounds=_read_input_bounds(sec, state + EXTRA_STATE_NAMES + memory) if sec.has("input_bounds") else None,
     )  # fmt: skip

@@ -93,7 +93,8 @@ class PolicySpec:
     state feedback), the linear policy's largest bias per action as a phase of the sine squash (rad;
     pi/2: full action, 0: none; None: pi/2 for all; see :meth:`hil.pilco.policy.LinearPolicy.param_bounds`), the squash of the policy's
     output (``hil.pilco.policy.SQUASH_MOMENTS``), the linear policy's channels: per action, the
-    inputs it may use (None: all; an action not named uses all), and the widths of the cost's scale
+    inputs it may use (None: all; an action not named uses all), the channels' gains held to a
+    sign, (action, input, +1 or -1) each, and the widths of the cost's scale
     mixture (``hil.pilco.cost``; each a number or one per state, dividing the weights by its square,
     the costs averaged), and the policy's bounded inputs: per input name, the bound b of
     ``b sin(clip(x / b, -pi/2, pi/2))``, in the input's unit (``hil.pilco.propagate.RolloutSpec``;
@@ -115,6 +116,7 @@ class PolicySpec:
     bias_limit_rad: tuple[tuple[float, float], ...] | None = None  # (low, high) per action
     policy_squash: str = "sin"
     channels: tuple[tuple[str, tuple[str, ...]], ...] | None = None
+    gain_signs: tuple[tuple[str, str, int], ...] = ()
     cost_widths: tuple[float | tuple[float, ...], ...] = (1.0,)
     input_bounds: tuple[tuple[str, float], ...] | None = None
 

@@ -188,6 +188,8 @@ BROKEN = [
     ("waypoint", "policy.channels", {"thrust": ["e_u"]}, r"channels: unknown action 'thrust'"),
     ("waypoint", "policy.channels", {"rudder_rad": ["e_chi"]}, r"channels: rudder_rad: unknown input\(s\) 'e_chi'"),
     ("waypoint", "policy.channels", {"rudder_rad": []}, r"channels: rudder_rad: expected a non-empty list"),
+    ("waypoint", "policy.channels", {"rudder_rad": ["+e_chi"]}, r"channels: rudder_rad: unknown input\(s\) '\+e_chi'"),
+    ("waypoint", "policy.channels", {"rudder_rad": ["+e_psi", "-e_psi"]}, r"channels: rudder_rad: an input is named twice"),
     ("waypoint", "policy.policy_kind", "rbf", r"channels .* need policy_kind"),
     ("depth", "policy.input_bounds", {"depth": 1.0}, r"input_bounds: unknown input 'depth'"),
     ("depth", "policy.input_bounds", {"e_z": 0.0}, r"input_bounds: e_z: the bound must be a positive number"),

@@ -207,6 +207,18 @@ def test_channels_mask_the_policy_inputs_by_action(tmp_path: Path) -> None:
     spec = learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
     mask = dict(zip(spec.actions.names, spec.policy_mask))
     assert all(mask["propeller_rpm"]) and all(mask["elevator_rad"]), "an action not named keeps every input"
+    assert spec.policy_signs is None, "no sign written, every gain free"
+    path.write_text(text.replace(shipped, 'channels = { propeller_rpm = ["+e_u", "lag.propeller_rpm"], '
+                                          'elevator_rad = ["-e_theta", "q"] }'))
+    sc = load_scenario(path)
+    spec = learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
+    signs = dict(zip(spec.actions.names, spec.policy_signs))
+    assert dict(zip(inputs, signs["propeller_rpm"])) == {**dict.fromkeys(inputs, 0), "e_u": 1}
+    assert dict(zip(inputs, signs["elevator_rad"])) == {**dict.fromkeys(inputs, 0), "e_theta": -1}
+    assert not any(signs["rudder_rad"])
+    assert [n for n, m in zip(inputs, dict(zip(spec.actions.names, spec.policy_mask))["elevator_rad"]) if m] == ["e_theta", "q"]
+    config = pilco_config(spec, np.zeros(spec.state_dim), np.eye(spec.state_dim), Recipe(), seed=0)
+    assert np.array_equal(config.linear_signs, np.array(spec.policy_signs, float)), "the search gets the signs"
     path.write_text(text.replace(shipped, 'channels = { rudder_rad = ["z"] }'))
     sc = load_scenario(path)  # z is a valid name, but the waypoint policy does not see it
     with pytest.raises(LearningSpecError, match="not among the policy's inputs"):

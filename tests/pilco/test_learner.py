@@ -172,6 +172,31 @@ def test_a_masked_gain_stays_zero_and_the_others_learn() -> None:
         PilcoLearner(_config(linear_mask=np.ones((2, 2), bool)))
 
 
+def test_a_gain_held_to_a_sign_stays_on_its_side_and_the_others_learn() -> None:
+    """Over the 10-step horizon the point mass's best position gain is positive; held to ``-1``
+    it stays at or below zero through the first draw, restarts, a warm start of the other sign and
+    optimisation, while the free velocity gain still learns; held to ``+1`` it learns as if free;
+    a bad sign array is refused."""
+    ds = _two_random_episodes(10, 11)
+    free = PilcoLearner(_config(), dataset=ds)
+    free.fit_model()
+    free.improve_policy()
+    assert free.params["weights"][0, 0] > 0.05, "free, the position gain is positive"
+    held = PilcoLearner(_config(linear_signs=np.array([[-1, 0]]), policy_restarts=2), dataset=ds)
+    assert held.params["weights"][0, 0] <= 0.0, "the first draw is inside the sign"
+    held.params = {"weights": np.array([[0.7, 0.2]]), "bias": np.array([0.0])}  # e.g. a warm start
+    held.fit_model()
+    held.improve_policy()
+    assert held.params["weights"][0, 0] <= 0.0 and held.params["weights"][0, 1] != 0.2
+    same = PilcoLearner(_config(linear_signs=np.array([[1, 0]]), policy_restarts=2), dataset=ds)
+    same.fit_model()
+    same.improve_policy()
+    assert same.params["weights"][0, 0] > 0.05, "the sign the task wants is not held back"
+    for bad in (np.ones((2, 2)), np.array([[2, 0]])):
+        with pytest.raises(ConfigError, match="linear_signs"):
+            PilcoLearner(_config(linear_signs=bad))
+
+
 def test_linear_policy_bias_stays_within_its_limit() -> None:
     """The point mass's target needs a pushing bias: with a small bias limit the optimiser stops at it,
     restart draws stay inside it, and a limit beyond the squash's peak is refused."""
