@@ -265,7 +265,7 @@ class LinearPolicy(_PolicyBase):
             sign = np.asarray(signs, float)
             if sign.shape != (self.action_dim, self.input_dim) or not np.all(np.isin(sign, (-1.0, 0.0, 1.0))):
                 raise ConfigError(f"linear_signs must be ({self.action_dim}, {self.input_dim}) entries of -1, 0, +1, "
-                                  f"got shape {sign.shape}")
+                                  f"got shape {sign.shape} with values {sorted(set(sign.ravel().tolist()))}")
             flat = self.flatten({"weights": sign, "bias": np.zeros(self.action_dim)})
             low, high = np.where(flat > 0, np.maximum(low, 0.0), low), np.where(flat < 0, np.minimum(high, 0.0), high)
         if not (np.isfinite(low).any() or np.isfinite(high).any()):
