@@ -222,13 +222,11 @@ class PilcoLearner:
         params = self.policy.draw(self.rng, *self._init_inputs, restart=restart,
                                   lengthscales=self.config.policy_lengthscales,
                                   bias_limit=self.config.linear_bias_limit, data=data)
-        params = self._masked(params)
-        bounds = self._bounds()  # e.g. a gain held to its sign (linear_signs) from the first draw on
-        return params if bounds is None else self.policy.unflatten(np.clip(self.policy.flatten(params), *bounds))
+        return self._masked(params)
 
     def _masked(self, params: Params) -> Params:
-        """The parameters with the entries outside ``linear_mask`` set to zero (a linear policy's)."""
-        return self.policy.masked(params, self.config.linear_mask)
+        """The parameters within ``linear_mask`` and ``linear_signs`` (a linear policy's)."""
+        return self.policy.masked(params, self.config.linear_mask, self.config.linear_signs)
 
     def _features(self, states: np.ndarray) -> np.ndarray:
         """The policy's inputs z[policy_inputs] for states (N, D), z = [x, sin x_a, cos x_a], bounded

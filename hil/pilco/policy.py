@@ -85,8 +85,9 @@ class _PolicyBase:
         """
         raise NotImplementedError
 
-    def masked(self, params: Params, mask: np.ndarray | None) -> Params:
-        """``params`` with the entries outside ``mask`` (F, Dp) fixed at zero (no mask: all free)."""
+    def masked(self, params: Params, mask: np.ndarray | None, signs: np.ndarray | None = None) -> Params:
+        """``params`` with the entries outside ``mask`` (F, Dp) fixed at zero and those of ``signs``
+        on their side of zero (none: all free)."""
         return params
 
     def bounds(self, input_scale: np.ndarray, gain_limit: float | None, bias_limit: Any,
@@ -243,11 +244,23 @@ class LinearPolicy(_PolicyBase):
             raise ConfigError(f"linear_mask has shape {m.shape}, expected {shape}")
         return m
 
-    def masked(self, params: Params, mask: np.ndarray | None) -> Params:
-        """The gains outside ``mask`` (F, Dp) set to zero."""
-        if mask is None:
+    def _signs(self, signs: np.ndarray) -> np.ndarray:
+        sign = np.asarray(signs, float)
+        if sign.shape != (self.action_dim, self.input_dim) or not np.all(np.isin(sign, (-1.0, 0.0, 1.0))):
+            raise ConfigError(f"linear_signs must be ({self.action_dim}, {self.input_dim}) entries of -1, 0, +1, "
+                              f"got shape {sign.shape} with values {sorted(set(sign.ravel().tolist()))}")
+        return sign
+
+    def masked(self, params: Params, mask: np.ndarray | None, signs: np.ndarray | None = None) -> Params:
+        """The gains outside ``mask`` (F, Dp) set to zero, and each gain of ``signs`` (F, Dp: +1 at
+        least zero, -1 at most zero, 0 either) moved to zero if it is on the other side."""
+        if mask is None and signs is None:
             return params
-        return {**params, "weights": np.where(self._mask(mask), np.asarray(params["weights"], float), 0.0)}
+        w = np.where(self._mask(mask), np.asarray(params["weights"], float), 0.0)
+        if signs is not None:
+            sign = self._signs(signs)
+            w = np.where(sign > 0, np.maximum(w, 0.0), np.where(sign < 0, np.minimum(w, 0.0), w))
+        return {**params, "weights": w}
 
     def bounds(self, input_scale: np.ndarray | None, gain_limit: float | None, bias_limit: Any,
                mask: np.ndarray | None, signs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
@@ -262,11 +275,7 @@ class LinearPolicy(_PolicyBase):
             free = self.flatten({"weights": self._mask(mask).astype(float), "bias": np.ones(self.action_dim)}) > 0
             low, high = np.where(free, low, 0.0), np.where(free, high, 0.0)
         if signs is not None:
-            sign = np.asarray(signs, float)
-            if sign.shape != (self.action_dim, self.input_dim) or not np.all(np.isin(sign, (-1.0, 0.0, 1.0))):
-                raise ConfigError(f"linear_signs must be ({self.action_dim}, {self.input_dim}) entries of -1, 0, +1, "
-                                  f"got shape {sign.shape} with values {sorted(set(sign.ravel().tolist()))}")
-            flat = self.flatten({"weights": sign, "bias": np.zeros(self.action_dim)})
+            flat = self.flatten({"weights": self._signs(signs), "bias": np.zeros(self.action_dim)})
             low, high = np.where(flat > 0, np.maximum(low, 0.0), low), np.where(flat < 0, np.minimum(high, 0.0), high)
         if not (np.isfinite(low).any() or np.isfinite(high).any()):
             return None

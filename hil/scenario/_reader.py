@@ -249,14 +249,14 @@ def _read_channels(sec: Section, actions: tuple[str, ...], allowed: tuple[str, .
             raise sec.fail("channels", f"unknown action {action!r} (actions: {', '.join(actions)})")
         if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
             raise sec.fail("channels", f"{action}: expected a non-empty list of input names, got {names!r}")
-        bare = [n[1:] if n[:1] in "+-" else n for n in names]
-        unknown = [n for n, b in zip(names, bare) if b not in allowed]
+        split = [(n[0], n[1:]) if n[:1] in "+-" else ("", n) for n in names]
+        unknown = [n for n, (_, bare) in zip(names, split) if bare not in allowed]
         if unknown:
             raise sec.fail("channels", f"{action}: unknown input(s) {', '.join(map(repr, unknown))}")
-        if len(set(bare)) < len(bare):
+        if len({bare for _, bare in split}) < len(split):
             raise sec.fail("channels", f"{action}: an input is named twice in {names!r}")
-        out.append((action, tuple(bare)))
-        signs += [(action, b, 1 if n[0] == "+" else -1) for n, b in zip(names, bare) if n[:1] in "+-"]
+        out.append((action, tuple(bare for _, bare in split)))
+        signs += [(action, bare, 1 if sign == "+" else -1) for sign, bare in split if sign]
     return tuple(out), tuple(signs)
 
 
