@@ -62,9 +62,10 @@ class GPFitConfig:
     standardise: bool = False
     """Fit each output on targets divided by their std (the fitted variances are scaled back), so
     that ``curb.noise_floor`` is a fraction of each output's variance; False (default): an absolute
-    floor. On waypoint campaigns the absolute floor (1e-4) is as large as the whole variance of some
-    5 Hz state increments, yet standardised fits predicted the first policies' costs far too low
-    (10.7 predicted, 43.8 flown; docs/learning.md), so it stays an option."""
+    floor. The absolute floor (1e-4) is larger than the whole variance of some 10 Hz state
+    increments, which it then models as constant; standardised, the smallest increments get a
+    model, and on 5 Hz waypoint campaigns one the first policies trust too far (docs/learning.md,
+    "Why path loses to the LOS-PID")."""
     blas_threads: int | None = 1
     """BLAS threads during the fit (None: the library's default). One, because these matrices are
     small (n <= ~1000) and OpenBLAS threads spin-waiting on a busy 2-core machine made a

@@ -53,6 +53,10 @@ class Recipe:
     cruise_start: bool = knob(
         False, "Optimise each policy from a second start as well: the states of the PID baseline's test dive "
         "after one training horizon, a regime the learning dive's horizon never reaches.")
+    standardise_model: bool = knob(
+        False, "Fit each output of the dynamics model on its increments divided by their sd, so that the GP's "
+        "noise floor is a fraction of that output's variance; off, the floor is one absolute variance for every "
+        "output, larger than some outputs' whole variance at a fast control rate.")
     policy_noise: bool = knob(
         True, "The predicted rollouts give the policy the measurement noise measured in the logs, so that gains "
         "on noisy inputs cost what they cost in flight.")

@@ -1,0 +1,61 @@
+"""The dynamics model at a fast control rate: path's 10 Hz increments against the GP's noise floor."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+import pytest
+
+from hil.commands.compose import make_link
+from hil.episode.session import run_dive
+from hil.learning.controllers import PerturbedBaselineController
+from hil.learning.dataset import run_dataset
+from hil.learning.spec import learning_spec
+from hil.learning.train import initial_distribution, pilco_config
+from hil.navigation.ekf import NavNoise
+from hil.pilco import PilcoLearner
+from hil.pilco.dataset import Dataset
+from hil.safety.config import load_envelope, tightened_by
+from hil.scenario import Recipe, load_scenario
+
+
+@pytest.fixture(scope="module")
+def path_dive(tmp_path_factory):  # type: ignore[no-untyped-def]
+    """The path task's opening exploration: its LOS-PID perturbed over the 20 s window, at 10 Hz."""
+    sc = load_scenario("path")
+    spec = learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
+    log = tmp_path_factory.mktemp("dives") / "explore.mcap"
+    ctrl = PerturbedBaselineController(spec, sc.make_controller(sc.task.controllers[0], "train"), seed=5)
+    asyncio.run(run_dive(make_link("sil:", scenario=sc, seed=5), ctrl, tightened_by(load_envelope(), sc.envelope),
+                         rate_hz=sc.control_rate_hz, duration_s=sc.training.duration_s, log_path=log, metadata={},
+                         nav_noise=NavNoise.uniform(sc.noise_variance)))
+    return spec, log
+
+
+def _fitted(spec, log: Path, recipe: Recipe) -> PilcoLearner:  # type: ignore[no-untyped-def]
+    (x, u, x_next), _ = run_dataset([log], spec)
+    learner = PilcoLearner(pilco_config(spec, *initial_distribution(x[:1]), recipe, seed=0))
+    learner.dataset = Dataset(spec.state_dim, spec.action_dim)
+    learner.dataset.add_transitions(x, u, x_next)
+    learner.fit_model()
+    return learner
+
+
+def test_standardised_fits_model_the_increments_an_absolute_floor_calls_noise(path_dive) -> None:  # type: ignore[no-untyped-def]
+    """At 10 Hz the speed error's and the pitch rate's one-step increments vary less than the
+    absolute noise floor (1e-4): fitted so, the pitch rate's signal is a fraction of its noise and the
+    speed error's about equal to it (in a campaign's fits both fell to 1e-5 of it), and the model
+    holds them near constant whatever the propeller and fins do. Fitted on standardised increments
+    (``standardise_model``), the signal stands well above the noise."""
+    spec, log = path_dive
+    (x, _, x_next), _ = run_dataset([log], spec)
+    names = list(spec.state_names)
+    step_var = dict(zip(names, (x_next - x).var(0)))
+    assert step_var["e_mu"] < 1e-4 and step_var["q"] < 1e-4, step_var
+    absolute = _fitted(spec, log, Recipe()).model.hyper
+    relative = _fitted(spec, log, Recipe(standardise_model=True)).model.hyper
+    assert relative.noise_var.min() < 1e-4 <= absolute.noise_var.min() * (1 + 1e-9)
+    snr_abs, snr_rel = (dict(zip(names, h.signal_var / h.noise_var)) for h in (absolute, relative))
+    assert snr_abs["q"] < 0.2 and snr_abs["e_mu"] < 3.0, snr_abs
+    assert snr_rel["q"] > 8.0 and snr_rel["e_mu"] > 10.0, snr_rel
