@@ -63,8 +63,8 @@ class GPFitConfig:
     """Fit each output on targets divided by their std (the fitted variances are scaled back), so
     that ``curb.noise_floor`` is a fraction of each output's variance; False (default): an absolute
     floor. The absolute floor (1e-4) is larger than the whole variance of some 10 Hz state
-    increments, which it then models as constant; standardised, the smallest increments get a
-    model, and on 5 Hz waypoint campaigns one the first policies trust too far (docs/learning.md,
+    increments, which it then models as constant. Standardised, the smallest increments get a
+    model, but at 5 Hz (waypoint, depth) one that the policies trust too far (docs/learning.md,
     "Why path loses to the LOS-PID")."""
     blas_threads: int | None = 1
     """BLAS threads during the fit (None: the library's default). One, because these matrices are

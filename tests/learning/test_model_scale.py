@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import asyncio
-from pathlib import Path
-
+import numpy as np
 import pytest
 
 from hil.commands.compose import make_link
@@ -24,17 +23,18 @@ from hil.scenario import Recipe, load_scenario
 def path_dive(tmp_path_factory):  # type: ignore[no-untyped-def]
     """The path task's opening exploration: its LOS-PID perturbed over the 20 s window, at 10 Hz."""
     sc = load_scenario("path")
-    spec = learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
+    envelope = tightened_by(load_envelope(), sc.envelope)
+    spec = learning_spec(sc, envelope)
     log = tmp_path_factory.mktemp("dives") / "explore.mcap"
     ctrl = PerturbedBaselineController(spec, sc.make_controller(sc.task.controllers[0], "train"), seed=5)
-    asyncio.run(run_dive(make_link("sil:", scenario=sc, seed=5), ctrl, tightened_by(load_envelope(), sc.envelope),
+    asyncio.run(run_dive(make_link("sil:", scenario=sc, seed=5), ctrl, envelope,
                          rate_hz=sc.control_rate_hz, duration_s=sc.training.duration_s, log_path=log, metadata={},
                          nav_noise=NavNoise.uniform(sc.noise_variance)))
     return spec, log
 
 
-def _fitted(spec, log: Path, recipe: Recipe) -> PilcoLearner:  # type: ignore[no-untyped-def]
-    (x, u, x_next), _ = run_dataset([log], spec)
+def _fitted(spec, data: tuple[np.ndarray, np.ndarray, np.ndarray], recipe: Recipe) -> PilcoLearner:  # type: ignore[no-untyped-def]
+    x, u, x_next = data
     learner = PilcoLearner(pilco_config(spec, *initial_distribution(x[:1]), recipe, seed=0))
     learner.dataset = Dataset(spec.state_dim, spec.action_dim)
     learner.dataset.add_transitions(x, u, x_next)
@@ -45,16 +45,17 @@ def _fitted(spec, log: Path, recipe: Recipe) -> PilcoLearner:  # type: ignore[no
 def test_standardised_fits_model_the_increments_an_absolute_floor_calls_noise(path_dive) -> None:  # type: ignore[no-untyped-def]
     """At 10 Hz the speed error's and the pitch rate's one-step increments vary less than the
     absolute noise floor (1e-4): fitted so, the pitch rate's signal is a fraction of its noise and the
-    speed error's about equal to it (in a campaign's fits both fell to 1e-5 of it), and the model
+    speed error's about equal to it (in a campaign's fits both fell to a few 1e-5 of it), and the model
     holds them near constant whatever the propeller and fins do. Fitted on standardised increments
     (``standardise_model``), the signal stands well above the noise."""
     spec, log = path_dive
-    (x, _, x_next), _ = run_dataset([log], spec)
+    data, _ = run_dataset([log], spec)
+    x, _, x_next = data
     names = list(spec.state_names)
     step_var = dict(zip(names, (x_next - x).var(0)))
     assert step_var["e_mu"] < 1e-4 and step_var["q"] < 1e-4, step_var
-    absolute = _fitted(spec, log, Recipe()).model.hyper
-    relative = _fitted(spec, log, Recipe(standardise_model=True)).model.hyper
+    absolute = _fitted(spec, data, Recipe()).model.hyper
+    relative = _fitted(spec, data, Recipe(standardise_model=True)).model.hyper
     assert relative.noise_var.min() < 1e-4 <= absolute.noise_var.min() * (1 + 1e-9)
     snr_abs, snr_rel = (dict(zip(names, h.signal_var / h.noise_var)) for h in (absolute, relative))
     assert snr_abs["q"] < 0.2 and snr_abs["e_mu"] < 3.0, snr_abs
