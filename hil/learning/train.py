@@ -138,7 +138,7 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         linear_signs=None if spec.policy_signs is None else np.array(spec.policy_signs, float),
         revive_saturated=recipe.revive_saturated,
         gp=GPFitConfig(restarts=gp_restarts, sparse_threshold=spec.sparse_limit, n_inducing=min(spec.n_inducing, spec.sparse_limit),
-                     seed=seed, standardise=recipe.standardise_model),
+                     seed=seed, standardise=recipe.standardise_model, mean=recipe.model_mean),
     )  # fmt: skip
 
 

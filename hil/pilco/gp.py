@@ -22,7 +22,7 @@ from hil.pilco.evidence import (
 )
 from hil.pilco.kernels import se_ard
 from hil.pilco.linalg import cho_solve_np, cholesky_np
-from hil.pilco.posterior import GPPosterior, predict_np
+from hil.pilco.posterior import GPPosterior, linear_prior_mean, predict_np
 from hil.pilco.sparse import fitc_posterior, select_inducing
 
 _SPARSE_VG = {
@@ -33,11 +33,18 @@ _SPARSE_VG = {
 
 @dataclass(frozen=True)
 class GPHyperparameters:
-    """Hyperparameters of E GPs on D inputs: lengthscales (E, D), signal_var (E,), noise_var (E,)."""
+    """Hyperparameters of E GPs on D inputs: lengthscales (E, D), signal_var (E,), noise_var (E,),
+    and the linear prior mean ``A x + b`` (mean_weights (E, D), mean_bias (E,); None: zero)."""
 
     lengthscales: np.ndarray
     signal_var: np.ndarray
     noise_var: np.ndarray
+    mean_weights: np.ndarray | None = None
+    mean_bias: np.ndarray | None = None
+
+    def prior_mean(self, x: np.ndarray) -> np.ndarray:
+        """``A x + b`` (n, E) at inputs x (n, D); zeros without a linear mean."""
+        return linear_prior_mean(self.mean_weights, self.mean_bias, x, self.signal_var.shape[0])
 
 
 @dataclass(frozen=True)
@@ -59,6 +66,11 @@ class GPFitConfig:
     n_inducing: int = 300
     sparse_evidence: str = "subset"
     seed: int = 0
+    mean: str = "zero"
+    """The prior mean: "zero" (PILCO's) or "linear", ``A x + b`` fitted by ridge least squares
+    (:func:`linear_mean`) before the GP is fitted to the residuals. Away from the data a zero mean
+    predicts "no change" whatever the inputs; a linear one carries the data's trend there, e.g.
+    that less thrust slows the vehicle, which a policy search otherwise exploits."""
     standardise: bool = False
     """Fit each output on targets divided by their std (the fitted variances are scaled back), so
     that ``curb.noise_floor`` is a fraction of each output's variance; False (default): an absolute
@@ -113,9 +125,29 @@ def conditioned_posterior(hyper: GPHyperparameters, x: np.ndarray, y: np.ndarray
     Raises:
         NotPositiveDefiniteError: a matrix is not positive definite even with jitter.
     """
+    residual = y - hyper.prior_mean(x)
     if inducing is None:
-        return full_posterior(hyper, x, y)
-    return fitc_posterior(hyper.lengthscales, hyper.signal_var, hyper.noise_var, x, y, np.asarray(inducing))
+        post = full_posterior(hyper, x, residual)
+    else:
+        post = fitc_posterior(hyper.lengthscales, hyper.signal_var, hyper.noise_var, x, residual, np.asarray(inducing))
+    if hyper.mean_weights is None:
+        return post
+    return post._replace(mean_weights=hyper.mean_weights.copy(), mean_bias=hyper.mean_bias.copy())
+
+
+#: Ridge of :func:`linear_mean` on inputs scaled to unit std: small against the n of any data set
+#: (so well-determined slopes are least squares), enough to keep collinear inputs' slopes finite.
+_RIDGE = 1.0
+
+
+def linear_mean(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ridge least-squares ``y ~ A x + b``: A (E, D) and b (E,) (the bias not penalised)."""
+    mu, sd = x.mean(0), np.maximum(x.std(0), 1e-9)
+    xs = (x - mu) / sd
+    gram = xs.T @ xs + _RIDGE * np.eye(x.shape[1])
+    coef = np.linalg.solve(gram, xs.T @ (y - y.mean(0)))  # (D, E), per unit of each input's std
+    weights = (coef / sd[:, None]).T
+    return weights, y.mean(0) - weights @ mu
 
 
 def full_posterior(hyper: GPHyperparameters, x: np.ndarray, y: np.ndarray) -> GPPosterior:
@@ -205,6 +237,8 @@ def _fit_gp(x: np.ndarray, y: np.ndarray, cfg: GPFitConfig, init: GPHyperparamet
         raise ConfigError(f"fit_gp needs x (n, D) and y (n, E) with n >= 2, got {x.shape} and {y.shape}")
     if cfg.sparse_evidence not in ("subset", *_SPARSE_VG):
         raise ConfigError(f"sparse_evidence must be 'subset', 'fitc' or 'vfe', got {cfg.sparse_evidence!r}")
+    if cfg.mean not in ("zero", "linear"):
+        raise ConfigError(f"mean must be 'zero' or 'linear', got {cfg.mean!r}")
     t0 = time.perf_counter()
     n, d = x.shape
     e = y.shape[1]
@@ -213,6 +247,8 @@ def _fit_gp(x: np.ndarray, y: np.ndarray, cfg: GPFitConfig, init: GPHyperparamet
     sparse = n > cfg.sparse_threshold
     z = select_inducing(x, cfg.n_inducing, seed=cfg.seed) if sparse else None
     input_std = np.maximum(x.std(0), 1e-6)
+    a_mean, b_mean = linear_mean(x, y) if cfg.mean == "linear" else (None, None)
+    y_full, y = y, y - linear_prior_mean(a_mean, b_mean, x, e)  # the GP models what the trend leaves
     xs, ys, zs = x, y, None
     if sparse and cfg.sparse_evidence in _SPARSE_VG:
         zs = z
@@ -246,7 +282,7 @@ def _fit_gp(x: np.ndarray, y: np.ndarray, cfg: GPFitConfig, init: GPHyperparamet
         l_a, s_a, n_a = unpack_raw(jnp.asarray(results[best][0]), curb)
         ls[a], sf2[a], sn2[a] = np.asarray(l_a), float(s_a), float(n_a)
 
-    hyper = GPHyperparameters(ls, sf2 * scale**2, sn2 * scale**2)
-    post = conditioned_posterior(hyper, x, y, z)
-    return GPModel(hyper, post, "fitc" if sparse else "full", x, y, restart_values, time.perf_counter() - t0,
+    hyper = GPHyperparameters(ls, sf2 * scale**2, sn2 * scale**2, a_mean, b_mean)
+    post = conditioned_posterior(hyper, x, y_full, z)
+    return GPModel(hyper, post, "fitc" if sparse else "full", x, y_full, restart_values, time.perf_counter() - t0,
                    n_nonfinite)

@@ -103,7 +103,15 @@ def gp_moments(post: GPPosterior, m: Any, s: Any, *, latent_variance: bool = Tru
     cov = cov - jnp.outer(mean, mean)
     if latent_variance:
         cov = cov + jnp.diag(sf2)
-    return mean, 0.5 * (cov + cov.T), c_t.T
+    c = c_t.T
+    if post.mean_weights is not None:  # f = A x + b + g: cov[A x, g] = A S C_g, S^-1 cov[x, A x] = A^T
+        a = jnp.asarray(post.mean_weights)
+        a_s = a @ s
+        cross = a_s @ c
+        mean = mean + a @ m + jnp.asarray(post.mean_bias)
+        cov = cov + a_s @ a.T + cross + cross.T
+        c = c + a.T
+    return mean, 0.5 * (cov + cov.T), c
 
 
 #: Compiled :func:`gp_moments` (probabilistic GP), for host-side callers and tests.

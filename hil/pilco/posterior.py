@@ -4,6 +4,10 @@ For the full GP the support points are the training inputs, ``beta = (K + sn2 I)
 ``inv_k = (K + sn2 I)^-1``. For FITC they are the inducing inputs, ``beta = Sigma^-1 Kmn Lambda^-1 y``
 and ``inv_k = Kmm^-1 - Sigma^-1`` (so the same predictive-variance formula serves both). The RBF
 policy has ``inv_k = None``: it is a deterministic GP with no latent variance.
+
+A GP may have a linear prior mean ``A x + b`` (``mean_weights``, ``mean_bias``): ``beta`` is then
+fitted to the targets' residuals from it, and far from the data the prediction returns to the
+linear trend instead of to zero.
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ class GPPosterior(NamedTuple):
         inv_k: (E, n, n) matrix of the predictive variance ``sf2 - k^T inv_k k``, or None.
         lengthscales: (E, D).
         signal_var: (E,) sf^2.
+        mean_weights: (E, D) A of the prior mean ``A x + b``, or None (a zero mean).
+        mean_bias: (E,) b, or None.
     """
 
     support: Any
@@ -31,6 +37,8 @@ class GPPosterior(NamedTuple):
     inv_k: Any
     lengthscales: Any
     signal_var: Any
+    mean_weights: Any = None
+    mean_bias: Any = None
 
     @property
     def n_outputs(self) -> int:
@@ -58,7 +66,7 @@ def pad_posterior(post: GPPosterior, size: int) -> GPPosterior:
     if post.inv_k is not None:
         inv_k = np.zeros((post.n_outputs, size, size))
         inv_k[:, :n, :n] = np.asarray(post.inv_k)
-    return GPPosterior(support, beta, inv_k, np.asarray(post.lengthscales), np.asarray(post.signal_var))
+    return post._replace(support=support, beta=beta, inv_k=inv_k)
 
 
 def bucket_size(n: int, step: int) -> int:
@@ -76,13 +84,21 @@ def predict_np(post: GPPosterior, x: np.ndarray) -> tuple[np.ndarray, np.ndarray
     """
     x = np.atleast_2d(np.asarray(x, dtype=np.float64))
     e = post.n_outputs
-    means = np.empty((x.shape[0], e))
+    means = linear_prior_mean(post.mean_weights, post.mean_bias, x, e)
     vars_ = np.empty((x.shape[0], e))
     for a in range(e):
         k = se_ard(x, np.asarray(post.support), np.asarray(post.lengthscales[a]), float(post.signal_var[a]), xp=np)
-        means[:, a] = k @ np.asarray(post.beta[a])
+        means[:, a] += k @ np.asarray(post.beta[a])
         if post.inv_k is None:
             vars_[:, a] = 0.0
         else:
             vars_[:, a] = float(post.signal_var[a]) - np.einsum("ij,jk,ik->i", k, np.asarray(post.inv_k[a]), k)
     return means, vars_
+
+
+
+def linear_prior_mean(weights: Any, bias: Any, x: np.ndarray, n_outputs: int) -> np.ndarray:
+    """The prior mean (N, E) at inputs x (N, D): ``x A^T + b``, or zeros when ``weights`` is None."""
+    if weights is None:
+        return np.zeros((x.shape[0], n_outputs))
+    return x @ np.asarray(weights).T + np.asarray(bias)

@@ -57,6 +57,9 @@ class Recipe:
         False, "Fit each output of the dynamics model on its increments divided by their sd, so that the GP's "
         "noise floor is a fraction of that output's variance; off, the floor is one absolute variance for every "
         "output, larger than some outputs' whole variance at a fast control rate.")
+    model_mean: str = knob(
+        "zero", "The dynamics model's prior mean: zero (PILCO's: away from the data it predicts no change), or "
+        "a linear trend fitted to the data, which it predicts there instead.", choices=("zero", "linear"))
     policy_noise: bool = knob(
         True, "The predicted rollouts give the policy the measurement noise measured in the logs, so that gains "
         "on noisy inputs cost what they cost in flight.")

@@ -60,3 +60,33 @@ def test_standardised_fits_model_the_increments_an_absolute_floor_calls_noise(pa
     snr_abs, snr_rel = (dict(zip(names, h.signal_var / h.noise_var)) for h in (absolute, relative))
     assert snr_abs["q"] < 0.2 and snr_abs["e_mu"] < 3.0, snr_abs
     assert snr_rel["q"] > 8.0 and snr_rel["e_mu"] > 10.0, snr_rel
+
+
+def test_a_linear_mean_learns_that_thrust_closes_the_speed_error(path_dive) -> None:  # type: ignore[no-untyped-def]
+    """``model_mean = "linear"`` reaches the fit: the speed error's prior mean falls with the
+    propeller's lag (the thrust answers through it), and a metre per second further behind than the
+    dive ever was, the model gives no thrust against full thrust more of a difference than the
+    zero mean does, which returns towards "no change" away from the data."""
+    spec, log = path_dive
+    data, _ = run_dataset([log], spec)
+    out, lag = (list(spec.state_names).index(n) for n in ("e_mu", "lag.propeller_rpm"))
+    prop = spec.actions.names.index("propeller_rpm")
+
+    def fitted(recipe: Recipe):  # type: ignore[no-untyped-def]
+        learner = _fitted(spec, data, recipe)
+        cols, row = list(learner.spec.dynamics_inputs), learner.spec.model_outputs.index(out)
+        xin, _ = learner.dataset.model_data(learner.spec.angle_indices, learner.spec.dynamics_inputs,
+                                            learner.spec.model_outputs)
+        probe = np.repeat(xin.mean(0, keepdims=True), 3, axis=0)
+        probe[:, cols.index(out)] = xin[:, cols.index(out)].max() + 1.0
+        # command and lag together at no, half and full thrust
+        probe[:, [cols.index(lag), len(cols) + prop]] = np.c_[[-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0]]
+        rates = learner.model.predict(probe)[0][:, row] / spec.dt_s
+        return learner.model.posterior, cols, row, rates
+
+    zero_post, _, _, zero = fitted(Recipe())
+    post, cols, row, linear = fitted(Recipe(model_mean="linear"))
+    assert zero_post.mean_weights is None
+    assert post.mean_weights[row, cols.index(lag)] < 0.0, post.mean_weights[row]
+    assert linear[0] > linear[1] > linear[2], linear
+    assert linear[0] - linear[2] > 1.5 * (zero[0] - zero[2]) > 0.0, (linear, zero)

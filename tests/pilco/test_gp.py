@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -199,3 +201,33 @@ def test_host_evidence_calls_an_extreme_line_search_point_infeasible(log_l: floa
 def test_fit_rejects_bad_shapes() -> None:
     with pytest.raises(ConfigError):
         fit_gp(np.zeros((5, 2)), np.zeros((4, 1)))
+
+
+def _small_trend(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A 10 Hz-like increment: slope 0.01 in u over u in [-0.3, 0.3], noise sd 0.002; its whole
+    variance (~4e-5) is below the absolute noise floor (1e-4)."""
+    x = np.c_[rng.uniform(-1.0, 1.0, n), rng.uniform(-0.3, 0.3, n)]
+    return x, (0.01 * x[:, 1] + 0.002 * rng.standard_normal(n))[:, None]
+
+
+@pytest.mark.parametrize("threshold", [1000, 100])  # the full GP, then FITC on 60 inducing inputs
+def test_a_linear_mean_carries_a_trend_below_the_noise_floor_beyond_the_data(threshold: int) -> None:
+    rng = np.random.default_rng(8)
+    x, y = _small_trend(rng, 300)
+    far = np.array([[0.0, -1.5], [0.0, 1.5]])  # five times the data's reach in u
+    cfg = GPFitConfig(restarts=0, sparse_threshold=threshold, n_inducing=60)
+    zero, linear = fit_gp(x, y, config=cfg), fit_gp(x, y, config=replace(cfg, mean="linear"))
+    assert zero.kind == linear.kind == ("full" if threshold > 300 else "fitc")
+    # zero mean: the floor leaves the slope without signal, and beyond the data "no change"
+    assert abs(np.diff(zero.predict(far)[0][:, 0])[0]) < 0.005
+    np.testing.assert_allclose(np.diff(linear.predict(far)[0][:, 0])[0], 0.03, rtol=0.1)
+    np.testing.assert_allclose(linear.hyper.mean_weights[0], [0.0, 0.01], atol=1e-3)
+    # conditioning on other data keeps the prior mean: the held-out checks predict with it
+    again = linear.conditioned_on(x[:200], y[:200])
+    np.testing.assert_allclose(again.mean_weights, linear.posterior.mean_weights)
+
+
+def test_fit_rejects_an_unknown_mean() -> None:
+    x, y = _small_trend(np.random.default_rng(0), 20)
+    with pytest.raises(ConfigError, match="mean"):
+        fit_gp(x, y, config=GPFitConfig(mean="quadratic"))

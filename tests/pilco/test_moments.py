@@ -26,15 +26,22 @@ def _np(*arrs: object) -> list[np.ndarray]:
     return [np.asarray(a) for a in arrs]
 
 
-def test_gp_moments_match_monte_carlo(toy_posterior) -> None:
+@pytest.mark.parametrize("linear_mean", [False, True])
+def test_gp_moments_match_monte_carlo(toy_posterior, linear_mean: bool) -> None:  # type: ignore[no-untyped-def]
     rng = np.random.default_rng(0)
+    post = toy_posterior
+    if linear_mean:  # f = A x + b + g: the trend's mean, its covariance with g and its slope join
+        post = post._replace(mean_weights=np.array([[0.7, -1.2, 0.4], [0.0, 0.9, -2.0]]), mean_bias=np.array([0.3, -0.5]))
     m = np.array([0.3, -0.2, 0.1])
     s = random_spd(rng, 3, 0.5)
-    mean, cov, c = _np(*gp_moments_jit(toy_posterior, jnp.asarray(m), jnp.asarray(s)))
+    mean, cov, c = _np(*gp_moments_jit(post, jnp.asarray(m), jnp.asarray(s)))
     x = rng.multivariate_normal(m, s, size=N_MC)
-    mu, var = predict_np(toy_posterior, x)
+    mu, var = predict_np(post, x)
     check_moments_mc(x, m, mu, mean, cov, c, s, "GP", extra_var=var)
     assert np.all(np.linalg.eigvalsh(cov) > 0)
+    if linear_mean:
+        plain = _np(*gp_moments_jit(toy_posterior, jnp.asarray(m), jnp.asarray(s)))[0]
+        np.testing.assert_allclose(mean - plain, post.mean_weights @ m + post.mean_bias, atol=1e-12)
 
 
 def test_gp_moments_at_deterministic_input_equal_prediction(toy_posterior) -> None:
