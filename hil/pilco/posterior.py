@@ -96,7 +96,6 @@ def predict_np(post: GPPosterior, x: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return means, vars_
 
 
-
 def linear_prior_mean(weights: Any, bias: Any, x: np.ndarray, n_outputs: int) -> np.ndarray:
     """The prior mean (N, E) at inputs x (N, D): ``x A^T + b``, or zeros when ``weights`` is None."""
     if weights is None:
