@@ -1,4 +1,5 @@
-"""The dynamics model at a fast control rate: path's 10 Hz increments against the GP's noise floor."""
+"""The dynamics model at a fast control rate: path's 10 Hz increments against the GP's noise floor,
+and the linear prior mean that carries the propeller's effect past the exploration's data."""
 
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ from hil.scenario import Recipe, load_scenario
 
 @pytest.fixture(scope="module")
 def path_dive(tmp_path_factory):  # type: ignore[no-untyped-def]
-    """The path task's opening exploration: its LOS-PID perturbed over the 20 s window, at 10 Hz."""
+    """The path task's opening exploration, its LOS-PID perturbed over the 20 s window at 10 Hz: the
+    spec and the dive's transitions (x, u, x_next), read from its log once for every test."""
     sc = load_scenario("path")
     envelope = tightened_by(load_envelope(), sc.envelope)
     spec = learning_spec(sc, envelope)
@@ -30,7 +32,8 @@ def path_dive(tmp_path_factory):  # type: ignore[no-untyped-def]
     asyncio.run(run_dive(make_link("sil:", scenario=sc, seed=5), ctrl, envelope,
                          rate_hz=sc.control_rate_hz, duration_s=sc.training.duration_s, log_path=log, metadata={},
                          nav_noise=NavNoise.uniform(sc.noise_variance)))
-    return spec, log
+    data, _ = run_dataset([log], spec)
+    return spec, data
 
 
 def _fitted(spec, data: tuple[np.ndarray, np.ndarray, np.ndarray], recipe: Recipe) -> PilcoLearner:  # type: ignore[no-untyped-def]
@@ -48,8 +51,7 @@ def test_standardised_fits_model_the_increments_an_absolute_floor_calls_noise(pa
     speed error's about equal to it (in a campaign's fits both fell to a few 1e-5 of it), and the model
     holds them near constant whatever the propeller and fins do. Fitted on standardised increments
     (``standardise_model``), the signal stands well above the noise."""
-    spec, log = path_dive
-    data, _ = run_dataset([log], spec)
+    spec, data = path_dive
     x, _, x_next = data
     names = list(spec.state_names)
     step_var = dict(zip(names, (x_next - x).var(0)))
@@ -67,8 +69,7 @@ def test_a_linear_mean_learns_that_thrust_closes_the_speed_error(path_dive) -> N
     propeller's lag (the thrust answers through it), and a metre per second further behind than the
     dive ever was, the model gives no thrust against full thrust more of a difference than the
     zero mean does, which returns towards "no change" away from the data."""
-    spec, log = path_dive
-    data, _ = run_dataset([log], spec)
+    spec, data = path_dive
     out, lag = (list(spec.state_names).index(n) for n in ("e_mu", "lag.propeller_rpm"))
     prop = spec.actions.names.index("propeller_rpm")
 
