@@ -57,6 +57,13 @@ HELD_OUT_DIVES = 3
 """The latest policy dives each training predicts without their transitions (its calibration check)."""
 
 
+def dive_seed(campaign_seed: int, index: int, phase: str = "train") -> int:
+    """The SIL seed (noise and start draw) of a campaign's dive: learning dive ``index`` (phase
+    "train"), its test course (phase "test"), or the PID baseline (phase "pid", any index)."""
+    offset = {"train": index, "test": 500 + index, "pid": 999}[phase]
+    return campaign_seed * 1000 + offset
+
+
 def training_seed(campaign_seed: int, iteration: int) -> int:
     """The seed of a campaign's training ``iteration``: its GP fit (the inducing points' draw) and
     policy search, so that the training can be rebuilt from the run directory."""
@@ -132,7 +139,7 @@ class Campaign:
         self.hooks.on_stage("PID baseline on the test course")
         ctrl = self.spec.scenario.make_controller(self.task.controllers[0])
         path = self.state.path("tests", "pid.mcap")
-        result = await self._fly(ctrl, "test", path, seed=self.settings.seed * 1000 + 999, label="pid")
+        result = await self._fly(ctrl, "test", path, seed=dive_seed(self.settings.seed, 0, "pid"), label="pid")
         metrics = self.spec.scenario.metrics(result)
         self.state.pid = {"log": str(path.relative_to(self.state.root)), "aborted": result.abort is not None,
                           "outcome": result.outcome.value, **metrics}
@@ -141,7 +148,7 @@ class Campaign:
     async def _explore(self, how: str = "random") -> None:
         """One exploration dive on the training course: random actuation, or the PID perturbed."""
         index = len(self.state.episodes)
-        seed = self.settings.seed * 1000 + index
+        seed = dive_seed(self.settings.seed, index)
         duration = f"{self.spec.scenario.training.duration_s:g} s"
         if how == "pid":
             what, kind = f"the PID baseline with random perturbations for {duration}", "pid-perturbed"
@@ -167,7 +174,7 @@ class Campaign:
         self._confirm(f"Dive {index}: policy {best['policy_hash'][:12]} (the best so far) with random perturbations "
                       f"for {self.spec.scenario.training.duration_s:g} s.")
         self.hooks.on_stage(f"episode {index}: policy {training['iteration']} perturbed")
-        seed = self.settings.seed * 1000 + index
+        seed = dive_seed(self.settings.seed, index)
         ctrl = PerturbedPolicyController(self.spec, load_policy(self.state.root / training["policy"]),
                                          best["policy_hash"], seed=seed)
         path = self.state.path("episodes", f"{index:03d}-perturbed.mcap")
@@ -198,11 +205,11 @@ class Campaign:
         self.hooks.on_stage(f"episode {index}: policy {training['iteration']}")
         path = self.state.path("episodes", f"{index:03d}-policy.mcap")
         result = await self._fly(PolicyController(self.spec, policy, policy_hash, "train"), "train", path,
-                                 seed=self.settings.seed * 1000 + index, label="policy", policy_hash=policy_hash,
+                                 seed=dive_seed(self.settings.seed, index), label="policy", policy_hash=policy_hash,
                                  predicted_cost=training["predicted_cost"])
         test_path = self.state.path("tests", f"{index:03d}-policy.mcap")
         test_ctrl = PolicyController(self.spec, policy, policy_hash, "test")
-        test = await self._fly(test_ctrl, "test", test_path, seed=self.settings.seed * 1000 + 500 + index,
+        test = await self._fly(test_ctrl, "test", test_path, seed=dive_seed(self.settings.seed, index, "test"),
                                label="policy-test", policy_hash=policy_hash)
         metrics = self.spec.scenario.metrics(test)
         metrics["success"] = self.task.success(metrics, test, self.state.pid)

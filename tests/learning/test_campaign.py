@@ -10,6 +10,7 @@ from pathlib import Path
 from click.testing import CliRunner
 
 from hil.cli import main
+from hil.learning.campaign import dive_seed
 from hil.scenario import Recipe, load_scenario
 from hil.logs import read_episode
 from hil.pilco.policy_file import load_policy
@@ -60,6 +61,10 @@ def test_campaign_runs_and_resumes(tmp_path: Path) -> None:
     log = read_episode(run / policy_row["log"])
     assert log.metadata["policy_hash"] == policy_row["policy_hash"]
     assert load_policy(run / "policies" / "policy-001.json").to_dict()["sha256"] == policy_row["policy_hash"]
+    # Each dive's SIL draw (noise, start) follows the campaign's seed scheme, which benchmarks redraw.
+    assert log.metadata["seed"] == dive_seed(0, 1)
+    assert read_episode(run / "tests" / "001-policy.mcap").metadata["seed"] == dive_seed(0, 1, "test")
+    assert read_episode(run / "tests" / "pid.mcap").metadata["seed"] == dive_seed(0, 0, "pid")
     # The model learned from the random dive and from the start of the PID baseline's dive.
     report = json.loads((run / "reports" / "train-001.json").read_text())
     used = {line.split(":")[0]: line for line in report["episodes_used"]}
@@ -78,6 +83,12 @@ def test_campaign_runs_and_resumes(tmp_path: Path) -> None:
     (check,) = json.loads((run / "reports" / "train-002.json").read_text())["calibration"]
     assert check["name"] == "001-policy.mcap" and check["flown"] == policy_row["cost"]
     assert check["predicted_std"] > 0 and check["z"] == (check["flown"] - check["predicted"]) / check["predicted_std"]
+
+
+def test_dive_seeds_are_distinct_within_and_across_campaigns() -> None:
+    seeds = [dive_seed(c, i, phase) for c in range(3) for i in range(1, 100) for phase in ("train", "test")]
+    seeds += [dive_seed(c, 0, "pid") for c in range(3)]
+    assert len(set(seeds)) == len(seeds)
 
 
 def test_hil_train_reports_on_a_run(tmp_path: Path) -> None:
