@@ -36,7 +36,8 @@ from hil.scenario.types import Scenario
 
 FIRST_SEED = 101
 """Test seeds from here on: a campaign's dives use seed * 1000 + index (+ 500 for its tests, 999 for
-its PID baseline), so no campaign of under 100 dives has flown these draws."""
+its PID baseline; ``hil.learning.campaign.dive_seed``), so no campaign of under 100 dives has flown
+these draws."""
 
 
 def scaled(policy: Path, scales: list[str], out_dir: Path) -> Path:
