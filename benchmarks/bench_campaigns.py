@@ -14,6 +14,8 @@ Under each scenario's row: trainings that failed outright (no policy for a numer
 each seed's best test over its PID's, and for waypoint the physical minimum: the test course
 straight from the start through the targets to the last stop radius, at the hull's top speed (the
 SIL plant's steady surge at full propeller holding its depth), with each seed's best over it.
+With ``--path-floor``, for path the start's floor (``bench_path_floor.py``, from the first 10 s)
+from each seed's PID start and from its best completed test's start, beside 0.73 of its PID.
 
 After the depth campaigns, the three-target test (``depth3``: a middle target at 3 m, the held
 depth still 5 m) is flown by the PID and by each depth campaign's policy (its first success, else
@@ -61,6 +63,27 @@ def physical_minimum_s(scenario: str, speed_m_s: float) -> float:
     points = np.array([sc.start.eta[:3], *sc.targets("test")], dtype=float)
     length = float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1))) - sc.course.stop_radius_m
     return length / speed_m_s
+
+
+def path_floors(out: Path, rows: list[dict]) -> str:
+    """Per path campaign: the start's floor (m) from its PID's start and from its best completed
+    test's start (``bench_path_floor.py``, the first 10 s), and 0.73 of its PID's RMSE."""
+    from bench_path_floor import Transient, best_test  # a sibling script, imported only when asked for
+
+    from hil.commands.compose import sample_start
+    from hil.learning.campaign import dive_seed
+
+    sc = load_scenario("path")
+    cells = []
+    for r in rows:
+        seed, run = int(r["seed"]), out / f"path-s{r['seed']}"
+        found = best_test(run)
+        starts = [(0, "pid")] + ([] if found is None else [(found[0], "test")])
+        floors = [Transient(sc, *sample_start(sc, dive_seed(seed, i, phase)), 10.0, 1.0).floor().course_floor_m
+                  for i, phase in starts]
+        test = "-" if found is None else f"{floors[1]:.2f}"
+        cells.append(f"{floors[0]:.2f}/{test}/{0.73 * r['pid']['rmse_m']:.2f}")
+    return f"start floor per seed, PID's start / best test's / 0.73 x PID (m): {', '.join(cells)}"
 
 
 def failed_trainings(run: Path) -> int:
@@ -130,6 +153,8 @@ def main() -> None:
     parser.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                         help="Passed on to hil sweep --set (a scenario key for every campaign).")
     parser.add_argument("--address", default=None, help="A Ray cluster to run on (hil sweep --address).")
+    parser.add_argument("--path-floor", action="store_true",
+                        help="For path, also the start's floor per seed (about a minute per start).")
     parser.add_argument("--report-only", action="store_true",
                         help="Run nothing: print the table from the run directories' summary.json files.")
     args = parser.parse_args()
@@ -187,6 +212,8 @@ def main() -> None:
             print(f"{'':>9} {'':>15} along/cross/vertical RMSE per seed, PID: "
                   f"{', '.join(parts(r.get('pid')) for r in rows)}; PILCO best: "
                   f"{', '.join(parts(r.get('pilco_best')) for r in rows)}")
+        if args.path_floor and name == "path":
+            print(f"{'':>9} {'':>15} {path_floors(args.out, rows)}", flush=True)
         if metric == "arrival_time_s":
             floor = physical_minimum_s(name, top_speed_m_s())
             print(f"{'':>9} {'':>15} physical minimum {floor:.1f} s (the course straight, at the top speed "

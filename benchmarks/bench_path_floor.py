@@ -132,11 +132,14 @@ def flown_mean_sq(sc: Scenario, log: Path, horizon_s: float) -> float:
     return float(np.mean(np.sum(np.square(e), axis=1)))
 
 
-def best_test(run: Path) -> tuple[int, dict]:
-    """(index, record) of the campaign's completed policy test with the lowest RMSE."""
+def best_test(run: Path) -> tuple[int, dict] | None:
+    """(index, record) of the campaign's completed policy test with the lowest RMSE (None: no test
+    completed)."""
     episodes = json.loads((run / "campaign.json").read_text())["episodes"]
     done = [e for e in episodes if e.get("controller") == "policy" and e.get("rmse_m") is not None
             and not e.get("test_aborted")]
+    if not done:
+        return None
     best = min(done, key=lambda e: e["rmse_m"])
     return int(best["index"]), best
 
@@ -173,10 +176,14 @@ def main() -> None:
         data = json.loads((run / "campaign.json").read_text())
         seed = int(data["settings"]["seed"])
         pid = float(data["pid"]["rmse_m"])
-        index, test = best_test(run)
+        found = best_test(run)
         pid_sq = flown_mean_sq(sc, run / "tests" / "pid.mcap", args.horizon)
         f_pid = report(f"{run.name} PID start", *sample_start(sc, dive_seed(seed, 0, "pid")),
                        f"; PID {pid:.3f} m, its first {args.horizon:g} s {pid_sq:.3f} m^2")
+        if found is None:
+            print(f"{'':>24}  no completed test; floor / PID {f_pid.course_floor_m / pid:.2f} (PID start)", flush=True)
+            continue
+        index, test = found
         test_sq = flown_mean_sq(sc, run / test["test_log"], args.horizon)
         f_test = report(f"{run.name} best test start", *sample_start(sc, dive_seed(seed, index, "test")),
                         f"; test {index}: {test['rmse_m']:.3f} m, its first {args.horizon:g} s {test_sq:.3f} m^2")
