@@ -65,21 +65,18 @@ def physical_minimum_s(scenario: str, speed_m_s: float) -> float:
     return length / speed_m_s
 
 
-def path_floors(out: Path, rows: list[dict]) -> str:
+def path_floors(rows: list[dict]) -> str:
     """Per path campaign: the start's floor (m) from its PID's start and from its best completed
     test's start (``bench_path_floor.py``, the first 10 s), and 0.73 of its PID's RMSE."""
-    from bench_path_floor import Transient, best_test  # a sibling script, imported only when asked for
-
-    from hil.commands.compose import sample_start
-    from hil.learning.campaign import dive_seed
+    from bench_path_floor import Transient, best_test, dive_start  # a sibling script, imported only when asked for
 
     sc = load_scenario("path")
     cells = []
     for r in rows:
-        seed, run = int(r["seed"]), out / f"path-s{r['seed']}"
-        found = best_test(run)
+        seed = int(r["seed"])
+        found = best_test(r["episodes"])
         starts = [(0, "pid")] + ([] if found is None else [(found[0], "test")])
-        floors = [Transient(sc, *sample_start(sc, dive_seed(seed, i, phase)), 10.0, 1.0).floor().course_floor_m
+        floors = [Transient(sc, *dive_start(sc, seed, i, phase), 10.0, 1.0).floor().course_floor_m
                   for i, phase in starts]
         test = "-" if found is None else f"{floors[1]:.2f}"
         cells.append(f"{floors[0]:.2f}/{test}/{0.73 * r['pid']['rmse_m']:.2f}")
@@ -213,7 +210,7 @@ def main() -> None:
                   f"{', '.join(parts(r.get('pid')) for r in rows)}; PILCO best: "
                   f"{', '.join(parts(r.get('pilco_best')) for r in rows)}")
         if args.path_floor and name == "path":
-            print(f"{'':>9} {'':>15} {path_floors(args.out, rows)}", flush=True)
+            print(f"{'':>9} {'':>15} {path_floors(rows)}", flush=True)
         if metric == "arrival_time_s":
             floor = physical_minimum_s(name, top_speed_m_s())
             print(f"{'':>9} {'':>15} physical minimum {floor:.1f} s (the course straight, at the top speed "

@@ -34,7 +34,6 @@ from scipy.optimize import minimize
 
 from firmware_iface.messages import ActuatorCommand
 from hil.commands.compose import sample_start
-from hil.guidance.los import path_angles, path_errors
 from hil.learning.campaign import dive_seed
 from hil.logs.reader import read_episode
 from hil.scenario import load_scenario
@@ -71,9 +70,6 @@ class Transient:
         self.n = int(round(horizon_s / self.dt))
         self.t = np.arange(self.n) * self.dt
         self.knots = np.arange(0.0, horizon_s + 1e-9, knot_s)
-        path = sc.course.timed_path()
-        self.points = [path.position(float(s)) for s in self.t]
-        self.angles = [path_angles(path.velocity(float(s))) for s in self.t]
         order = [sc.policy.actions.index(name) for name in ACTIONS]
         lo, hi = np.array(sc.policy.action_min, float)[order], np.array(sc.policy.action_max, float)[order]
         self.mid, self.half = (hi + lo) / 2, (hi - lo) / 2
@@ -87,18 +83,18 @@ class Transient:
         u = self.mid[:, None] + self.half[:, None] * np.stack([np.interp(self.t, self.knots, row) for row in a])
         plant = Plant()
         plant.reset(eta=self.eta, nu=self.nu)
-        out = []
+        positions = []
         try:
             for i in range(self.n):
                 s = plant.state
                 if abs(s.eta[3]) > self.max_roll or abs(s.eta[4]) > self.max_pitch:
                     return None
-                out.append(path_errors(s.eta[:3], self.points[i], *self.angles[i]))
+                positions.append(s.eta[:3])
                 plant.apply(ActuatorCommand(*(float(v) for v in u[:, i])))
                 plant.advance(self.dt)
         except SimError:
             return None
-        return np.asarray(out)
+        return self.sc.course.track_errors(self.t, positions)
 
     def objective(self, x: np.ndarray) -> float:
         e = self.errors(x)
@@ -120,22 +116,24 @@ class Transient:
         return Floor(mean_sq, parts, math.sqrt(mean_sq * self.horizon_s / self.duration_s))
 
 
+def dive_start(sc: Scenario, campaign_seed: int, index: int, phase: str) -> tuple[list[float], list[float]]:
+    """(eta, nu): the start drawn for a campaign's dive (``dive_seed``'s phases)."""
+    return sample_start(sc, dive_seed(campaign_seed, index, phase))
+
+
 def flown_mean_sq(sc: Scenario, log: Path, horizon_s: float) -> float:
     """A flown dive's mean squared error over its first ``horizon_s`` (the filtered position, as the metric)."""
     tf = read_episode(log).telemetry_filtered
     t = np.asarray(tf["t_s"], float)
     t = t - t[0]
-    path = sc.course.timed_path()
     keep = t < horizon_s
-    e = [path_errors(p, path.position(float(s)), *path_angles(path.velocity(float(s))))
-         for s, p in zip(t[keep], np.stack([tf["x"], tf["y"], tf["z"]], axis=1)[keep])]
-    return float(np.mean(np.sum(np.square(e), axis=1)))
+    e = sc.course.track_errors(t[keep], np.stack([tf["x"], tf["y"], tf["z"]], axis=1)[keep])
+    return float(np.mean(np.sum(e**2, axis=1)))
 
 
-def best_test(run: Path) -> tuple[int, dict] | None:
-    """(index, record) of the campaign's completed policy test with the lowest RMSE (None: no test
-    completed)."""
-    episodes = json.loads((run / "campaign.json").read_text())["episodes"]
+def best_test(episodes: list[dict]) -> tuple[int, dict] | None:
+    """(index, record) of a campaign's completed policy test with the lowest RMSE, from its
+    episode records (``campaign.json`` or ``summary.json``); None: no test completed."""
     done = [e for e in episodes if e.get("controller") == "policy" and e.get("rmse_m") is not None
             and not e.get("test_aborted")]
     if not done:
@@ -169,23 +167,23 @@ def main() -> None:
     if not args.runs and not args.seeds:
         report("nominal start", list(sc.start.eta), list(sc.start.nu))
     for seed in args.seeds:
-        report(f"seed {seed} PID start", *sample_start(sc, dive_seed(seed, 0, "pid")))
+        report(f"seed {seed} PID start", *dive_start(sc, seed, 0, "pid"))
         for index in range(2, args.tests + 1):
-            report(f"seed {seed} test {index} start", *sample_start(sc, dive_seed(seed, index, "test")))
+            report(f"seed {seed} test {index} start", *dive_start(sc, seed, index, "test"))
     for run in args.runs:
         data = json.loads((run / "campaign.json").read_text())
         seed = int(data["settings"]["seed"])
         pid = float(data["pid"]["rmse_m"])
-        found = best_test(run)
+        found = best_test(data["episodes"])
         pid_sq = flown_mean_sq(sc, run / "tests" / "pid.mcap", args.horizon)
-        f_pid = report(f"{run.name} PID start", *sample_start(sc, dive_seed(seed, 0, "pid")),
+        f_pid = report(f"{run.name} PID start", *dive_start(sc, seed, 0, "pid"),
                        f"; PID {pid:.3f} m, its first {args.horizon:g} s {pid_sq:.3f} m^2")
         if found is None:
             print(f"{'':>24}  no completed test; floor / PID {f_pid.course_floor_m / pid:.2f} (PID start)", flush=True)
             continue
         index, test = found
         test_sq = flown_mean_sq(sc, run / test["test_log"], args.horizon)
-        f_test = report(f"{run.name} best test start", *sample_start(sc, dive_seed(seed, index, "test")),
+        f_test = report(f"{run.name} best test start", *dive_start(sc, seed, index, "test"),
                         f"; test {index}: {test['rmse_m']:.3f} m, its first {args.horizon:g} s {test_sq:.3f} m^2")
         print(f"{'':>24}  floor / PID: {f_pid.course_floor_m / pid:.2f} (PID start), {f_test.course_floor_m / pid:.2f} "
               f"(best test start); ratio {args.ratio} asks {args.ratio * pid:.3f} m", flush=True)

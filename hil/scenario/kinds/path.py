@@ -35,6 +35,13 @@ class PathCourse:
         """The helix with its time law."""
         return TimedPath(self.helix, self.ramp)
 
+    def track_errors(self, t_s: Any, positions: Any) -> np.ndarray:
+        """(n, 3) along-, cross- and vertical-track errors of ``positions`` (n, 3) at times ``t_s``
+        (n,) from the moving path point, in the path's frame there (``path_errors``), m."""
+        path = self.timed_path()
+        return np.array([path_errors(p, path.position(float(t)), *path_angles(path.velocity(float(t))))
+                         for t, p in zip(t_s, positions)]).reshape(-1, 3)
+
 
 class PathTask(TaskKind):
     """Track a point moving along the path; no targets, the dive runs the path's duration."""
@@ -106,9 +113,7 @@ class PathTask(TaskKind):
         traj = np.asarray(result.trajectory, dtype=float)
         out: dict[str, Any] = {"max_depth_m": float(traj[:, 3].max()) if traj.size else None, "rmse_m": None}
         if traj.size:
-            path = sc.course.timed_path()
-            parts = np.array([path_errors(p, path.position(float(t)), *path_angles(path.velocity(float(t))))
-                              for t, p in zip(traj[:, 0], traj[:, 1:4])])
+            parts = sc.course.track_errors(traj[:, 0], traj[:, 1:4])
             out["rmse_m"] = float(np.sqrt(np.mean(np.sum(parts**2, axis=1))))
             for name, col in zip(("along", "cross", "vertical"), parts.T):
                 out[f"{name}_rmse_m"] = float(np.sqrt(np.mean(col**2)))
