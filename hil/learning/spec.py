@@ -98,6 +98,9 @@ class LearningSpec:
         policy_bounds: one bound per policy input, 0 for none (the scenario's [policy] input_bounds;
             :class:`hil.pilco.propagate.RolloutSpec`): the policy sees the named inputs bounded, in
             place of themselves.
+        navigation_error: (state, variance, correlation per step) per policy input with the
+            scenario's [policy] navigation_error, for :class:`hil.pilco.propagate.RolloutSpec`'s
+            ``correlated_noise``: the correlation per step is exp(-dt / correlation time).
         angle_indices: state entries that are wrapped angles; transitions across the wrap are unwrapped in
             the dataset. They are fed to PILCO as plain numbers (no sin/cos), which is sound while the
             envelope keeps turns under 180 deg.
@@ -124,6 +127,7 @@ class LearningSpec:
     policy_mask: tuple[tuple[bool, ...], ...] | None = None
     policy_signs: tuple[tuple[int, ...], ...] | None = None
     policy_bounds: tuple[float, ...] = ()
+    navigation_error: tuple[tuple[int, float, float], ...] = ()
 
     @property
     def state_dim(self) -> int:
@@ -226,6 +230,11 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
     if unseen:
         raise LearningSpecError(f"{scenario.source}: input_bounds {unseen} are not among the policy's inputs {seen}")
     policy_bounds = tuple(bounds.get(n, 0.0) for n in seen) if bounds else ()
+    unseen = sorted({n for n, _, _ in pol.navigation_error} - set(seen))
+    if unseen:
+        raise LearningSpecError(f"{scenario.source}: navigation_error {unseen} are not among the policy's inputs {seen}")
+    dt = 1.0 / scenario.control_rate_hz
+    nav_error = tuple((names.index(n), sd**2, math.exp(-dt / tau)) for n, sd, tau in pol.navigation_error)
     mask = None
     if channels is not None:
         chan = dict(channels)
@@ -244,7 +253,7 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         state_names=names,
         actions=ActionMap(tuple(pol.actions), tuple(low), tuple(high)),
         horizon=horizon,
-        dt_s=1.0 / scenario.control_rate_hz,
+        dt_s=dt,
         cost_weights=tuple(pol.cost_weights) + (0.0,) * len(extras),
         cost_target=tuple(pol.cost_target) + (0.0,) * len(extras),
         # a per-state width covers the policy state; the extras have weight 0, any width will do
@@ -261,6 +270,7 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         policy_mask=mask,
         policy_signs=signs,
         policy_bounds=policy_bounds,
+        navigation_error=nav_error,
     )
 
 

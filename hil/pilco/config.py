@@ -25,7 +25,8 @@ class PilcoConfig:
         cost_widths: the saturating cost's scale mixture: the per-step cost is the mean of the costs
             with weights ``W / w^2`` for each width w, a number or one per cost dimension (``(1.0,)``:
             the cost with W alone; see :mod:`hil.pilco.cost`).
-        angle_indices, policy_inputs, dynamics_inputs, discount, integrators, policy_bounds: see
+        angle_indices, policy_inputs, dynamics_inputs, discount, integrators, policy_bounds,
+            correlated_noise: see
             :class:`RolloutSpec`.
         policy_kind: "rbf" or "linear"; n_centres: RBF centres.
         policy_squash: saturation of the policy output, "sin" (``u_max sin u0``) or "sat" (MATLAB
@@ -98,6 +99,7 @@ class PilcoConfig:
     discount: float = 1.0
     integrators: tuple[tuple[int, int, float, float], ...] = ()
     policy_bounds: tuple[float, ...] = ()
+    correlated_noise: tuple[tuple[int, float, float], ...] = ()
     dt: float | None = None
     policy_kind: str = "rbf"
     n_centres: int = 10
@@ -141,6 +143,7 @@ class PilcoConfig:
             self.discount,
             tuple(tuple(e) for e in self.integrators),
             tuple(self.policy_bounds),
+            tuple(tuple(e) for e in self.correlated_noise),
         )
 
     def cost(self) -> SaturatingCost:

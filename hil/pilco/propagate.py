@@ -6,6 +6,10 @@ PILCO's "noisy state measurement"); the squashed action joins z; the GP sees
 [z[dynamics_inputs], u] and predicts the state difference; x' = x + delta with the cross-covariance.
 An integrator state (``RolloutSpec.integrators``) is not modelled: its step is exact and linear,
 x_j' = decay x_j + gain x_i, so its moments follow from the state's own.
+
+A navigation filter's error is not white: it wanders over seconds, and a controller follows it.
+``RolloutSpec.correlated_noise`` adds, on given states, an AR(1) error n' = a n + w to what the
+policy sees; the rollout carries cov(x, n), since the policy's response to n moves x.
 """
 
 from __future__ import annotations
@@ -45,6 +49,10 @@ class RolloutSpec:
             action). Known, not learned: the dynamics model neither predicts it nor takes it as an
             input, so the default ``dynamics_inputs`` leave it out and an explicit one may not
             name it.
+        correlated_noise: (state, variance, correlation per step) per state whose measurement also
+            carries an AR(1) error n' = a n + w of that stationary variance (the navigation filter's
+            error, which lasts seconds), on top of the white ``obs_noise``; the state not an
+            integrator. Empty: the measurement noise is white.
         policy_bounds: one bound per policy input (0: none): the policy sees
             ``b sin(clip(p / b, -pi/2, pi/2))`` of input p, itself near 0 and at most b in size
             (:func:`~hil.pilco.moments.bounded_moments`), so that one gain can be high near the
@@ -60,12 +68,14 @@ class RolloutSpec:
     discount: float = 1.0
     integrators: tuple[tuple[int, int, float, float], ...] = ()
     policy_bounds: tuple[float, ...] = ()
+    correlated_noise: tuple[tuple[int, float, float], ...] = ()
 
     def __post_init__(self) -> None:
         d, k = self.state_dim, len(self.angle_indices)
         if any(not 0 <= a < d for a in self.angle_indices) or len(set(self.angle_indices)) != k:
             raise ConfigError(f"angle_indices {self.angle_indices} must be distinct states in [0, {d})")
         self._check_integrators()
+        self._check_correlated_noise()
         held = self.integrator_states
         default = tuple(i for i in range(d) if i not in self.angle_indices) + tuple(range(d, d + 2 * k))
         for name in ("policy_inputs", "dynamics_inputs"):
@@ -101,6 +111,21 @@ class RolloutSpec:
         if len({e[0] for e in out}) != len(out) or {e[1] for e in out} & {e[0] for e in out}:
             raise ConfigError(f"integrators {self.integrators}: one per state, and none integrating another")
         object.__setattr__(self, "integrators", tuple(out))
+
+    def _check_correlated_noise(self) -> None:
+        out = []
+        for entry in self.correlated_noise:
+            if len(entry) != 3:
+                raise ConfigError(f"correlated noise {entry} must be (state, variance, correlation)")
+            i, var, corr = int(entry[0]), float(entry[1]), float(entry[2])
+            if not 0 <= i < self.state_dim or i in self.integrator_states:
+                raise ConfigError(f"correlated noise {entry}: the state must be in [0, {self.state_dim}), not an integrator")
+            if not (np.isfinite(var) and var >= 0.0 and 0.0 <= corr < 1.0):
+                raise ConfigError(f"correlated noise {entry}: variance must be finite and >= 0, correlation in [0, 1)")
+            out.append((i, var, corr))
+        if len({e[0] for e in out}) != len(out):
+            raise ConfigError(f"correlated noise {self.correlated_noise}: one entry per state")
+        object.__setattr__(self, "correlated_noise", tuple(out))
 
     @property
     def integrator_states(self) -> tuple[int, ...]:
@@ -195,7 +220,6 @@ def step_moments(
     ``weights``: the model's :func:`~hil.pilco.moments.variance_weights`, hoisted out of the time loop.
     ``obs_noise``: (D,) variance of the noise on the state the policy sees (None: it sees x itself).
     """
-    d = spec.state_dim
     pi = np.asarray(spec.policy_inputs)
     mz, sz = augment_moments(m, s, spec.angle_indices)
     # The policy acts on a measurement: high gains on a noisy input spread the action, and through
@@ -207,6 +231,15 @@ def step_moments(
         cu = bound @ cu
     # cov(z, u) = cov(z, z_measured) S_measured^-1 cov(z_measured, u): the noise is independent of z.
     czu = sz[:, pi] @ cu
+    m2, s2, _ = _model_step(spec, post, weights, m, s, mz, sz, mu, su, czu)
+    return m2, s2, mu, su
+
+
+def _model_step(spec: RolloutSpec, post: GPPosterior, weights: Any, m: Any, s: Any, mz: Any, sz: Any, mu: Any,
+                su: Any, czu: Any) -> tuple[Any, Any, Any]:
+    """The model's step from z ~ N(mz, sz) and the action (mu, su, cov(z, u) = czu): the next mean,
+    the next cov and the factor ``cd = S_in^-1 cov(in, delta)`` of the GP's inputs [z[dyn], u]."""
+    d = spec.state_dim
     my = jnp.concatenate([mz, mu])
     sy = jnp.block([[sz, czu], [czu.T, su]])
     din = np.r_[np.asarray(spec.dynamics_inputs), spec.z_dim + np.arange(spec.action_dim)]
@@ -215,7 +248,61 @@ def step_moments(
     if spec.integrators:
         md, sd, cxd = _with_integrators(spec, m, s, md, sd, cxd)
     s_next = s + sd + cxd + cxd.T
-    return m + md, 0.5 * (s_next + s_next.T), mu, su
+    return m + md, 0.5 * (s_next + s_next.T), cd
+
+
+def correlated_step_moments(
+    policy: Policy,
+    spec: RolloutSpec,
+    params: Params,
+    post: GPPosterior,
+    u_max: Any,
+    m: Any,
+    s: Any,
+    cxn: Any,
+    weights: Any = None,
+    obs_noise: Any = None,
+) -> tuple[Any, Any, Any, Any, Any]:
+    """:func:`step_moments` with the AR(1) errors n of ``spec.correlated_noise`` (K states) in the
+    measurement: ``cxn`` (D, K) is cov(x, n) (n is stationary, independent of x at the start); also
+    returns the next cov(x', n').
+
+    The state, the measurement x + n + e and n are one Gaussian, so z, its measured twin and n come
+    from one augmentation, and cov(z, z_measured) is exact for angles too.
+    """
+    d, k = spec.state_dim, len(spec.correlated_noise)
+    na = len(spec.angle_indices)
+    idx = np.array([e[0] for e in spec.correlated_noise])
+    var = jnp.asarray([e[1] for e in spec.correlated_noise], dtype=m.dtype)
+    corr = jnp.asarray([e[2] for e in spec.correlated_noise], dtype=m.dtype)
+    white = jnp.zeros(d, m.dtype) if obs_noise is None else obs_noise
+    c_meas = jnp.zeros((d, d), m.dtype).at[:, idx].set(cxn)  # cov(x, P n)
+    s_nn = jnp.diag(var)
+    c_mn = cxn.at[idx].add(s_nn)  # cov(x + P n, n)
+    s_meas = s + c_meas + c_meas.T + jnp.zeros((d, d), m.dtype).at[np.ix_(idx, idx)].set(s_nn) + jnp.diag(white)
+    mw = jnp.concatenate([m, m, jnp.zeros(k, m.dtype)])
+    sw = jnp.block([[s, s + c_meas, cxn], [(s + c_meas).T, s_meas, c_mn], [cxn.T, c_mn.T, s_nn]])
+    angles = tuple(spec.angle_indices) + tuple(a + d for a in spec.angle_indices)
+    mw, sw = augment_moments(mw, sw, angles)
+    base, trig = 2 * d + k, np.arange(na)
+    zi = np.r_[np.arange(d), base + trig, base + 2 * na + trig]
+    zmi = np.r_[d + np.arange(d), base + na + trig, base + 3 * na + trig]
+    ni = 2 * d + np.arange(k)
+    pi = zmi[np.asarray(spec.policy_inputs)]
+    mz, sz = mw[zi], sw[np.ix_(zi, zi)]
+    mp, sp, bound = bounded_moments(mw[pi], sw[np.ix_(pi, pi)], spec.policy_bounds)
+    mu, su, cu = action_moments(policy, params, mp, sp, u_max)
+    if bound is not None:
+        cu = bound @ cu
+    czu, cnu = sw[np.ix_(zi, pi)] @ cu, sw[np.ix_(ni, pi)] @ cu
+    m2, s2, cd = _model_step(spec, post, weights, m, s, mz, sz, mu, su, czu)
+    cn_in = jnp.concatenate([sw[np.ix_(ni, zi[np.asarray(spec.dynamics_inputs)])], cnu], axis=1)
+    cnd = cn_in @ cd  # cov(n, delta) over the model's outputs
+    out = np.asarray(spec.model_outputs)
+    cn_delta = jnp.zeros((k, d), m.dtype).at[:, out].set(cnd)
+    if spec.integrators:
+        cn_delta = cn_delta.at[:, np.asarray(spec.integrator_states)].set(cxn.T @ jnp.asarray(spec.integrator_step()).T)
+    return m2, s2, mu, su, (cxn + cn_delta.T) * corr
 
 
 def _with_integrators(spec: RolloutSpec, m: Any, s: Any, md: Any, sd: Any, cxd: Any) -> tuple[Any, Any, Any]:
@@ -233,19 +320,24 @@ def _with_integrators(spec: RolloutSpec, m: Any, s: Any, md: Any, sd: Any, cxd: 
 def _scan(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, arr: LoopArrays) -> Any:
     weights = variance_weights(post)
 
-    def body(carry: tuple[Any, Any], _: Any) -> tuple[tuple[Any, Any], Any]:
-        m, s = carry
-        m2, s2, mu, su = step_moments(policy, spec, params, post, arr.u_max, m, s, weights, arr.obs_noise)
+    def body(carry: tuple[Any, Any, Any], _: Any) -> tuple[tuple[Any, Any, Any], Any]:
+        m, s, cxn = carry
+        if spec.correlated_noise:
+            m2, s2, mu, su, cxn = correlated_step_moments(policy, spec, params, post, arr.u_max, m, s, cxn, weights,
+                                                          arr.obs_noise)
+        else:
+            m2, s2, mu, su = step_moments(policy, spec, params, post, arr.u_max, m, s, weights, arr.obs_noise)
         s2 = s2 + arr.cov_jitter * jnp.eye(spec.state_dim)
         mz, sz = augment_moments(m2, s2, spec.angle_indices)
         c_mean, c_var = saturating_cost_moments(mz, sz, arr.cost_target, arr.cost_weights)
         p_out = limit_probability(m2, s2, arr.limit_low, arr.limit_high)
-        return (m2, s2), (m2, s2, mu, su, c_mean, c_var, p_out)
+        return (m2, s2, cxn), (m2, s2, mu, su, c_mean, c_var, p_out)
 
     # No remat: the O(n^2) kernels keep only O(n D) residuals (hil.pilco._gauss_sum), so storing
     # every step's residuals is cheap, and recomputing each step's forward pass in the backward
     # pass (jax.checkpoint) would cost one more evaluation of every n x n exponential.
-    _, out = jax.lax.scan(body, (arr.init_mean, arr.init_cov), None, length=spec.horizon)
+    cxn = jnp.zeros((spec.state_dim, len(spec.correlated_noise)), arr.init_mean.dtype)  # n independent of the start
+    _, out = jax.lax.scan(body, (arr.init_mean, arr.init_cov, cxn), None, length=spec.horizon)
     return out
 
 

@@ -273,6 +273,21 @@ def _read_input_bounds(sec: Section, allowed: tuple[str, ...]) -> tuple[tuple[st
     return tuple(out)
 
 
+def _read_navigation_error(sec: Section, allowed: tuple[str, ...]) -> tuple[tuple[str, float, float], ...]:
+    """``navigation_error = {input name = [sd, correlation time s]}``: the navigation filter's error
+    on a policy input, which the rollouts add to what the policy sees as a lasting (AR(1)) error."""
+    out = []
+    for name, value in _table(sec, "navigation_error", "input name = [sd, correlation time s]").items():
+        if name not in allowed:
+            raise sec.fail("navigation_error", f"unknown input {name!r}")
+        ok = isinstance(value, list) and len(value) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                               for v in value)
+        if not ok or not all(math.isfinite(v) and v > 0.0 for v in value):
+            raise sec.fail("navigation_error", f"{name}: expected [sd, correlation time s], both positive, got {value!r}")
+        out.append((name, float(value[0]), float(value[1])))
+    return tuple(out)
+
+
 def _read_policy(sec: Section, guidance_states: tuple[str, ...]) -> PolicySpec:
     state = sec.names("state", guidance_states)
     actions = sec.names("actions", ACTION_NAMES)
@@ -295,6 +310,8 @@ def _read_policy(sec: Section, guidance_states: tuple[str, ...]) -> PolicySpec:
         gain_signs=channels[1] if channels else (),
         cost_widths=_read_cost_widths(sec, len(state)),
         input_bounds=_read_input_bounds(sec, state + EXTRA_STATE_NAMES + memory) if sec.has("input_bounds") else None,
+        navigation_error=(_read_navigation_error(sec, state + EXTRA_STATE_NAMES) if sec.has("navigation_error")
+                          else ()),
     )  # fmt: skip
     sec.close()
     fin_max = math.degrees(MAX_FIN_ANGLE_RAD)

@@ -98,7 +98,9 @@ class PolicySpec:
     mixture (``hil.pilco.cost``; each a number or one per state, dividing the weights by its square,
     the costs averaged), and the policy's bounded inputs: per input name, the bound b of
     ``b sin(clip(x / b, -pi/2, pi/2))``, in the input's unit (``hil.pilco.propagate.RolloutSpec``;
-    None: none)."""
+    None: none), and the navigation filter's error on policy inputs: (input name, sd in the input's
+    unit, correlation time s) each, a lasting error the rollouts add to what the policy sees (empty:
+    none)."""
 
     state_names: tuple[str, ...]
     actions: tuple[str, ...]
@@ -119,6 +121,7 @@ class PolicySpec:
     gain_signs: tuple[tuple[str, str, int], ...] = ()
     cost_widths: tuple[float | tuple[float, ...], ...] = (1.0,)
     input_bounds: tuple[tuple[str, float], ...] | None = None
+    navigation_error: tuple[tuple[str, float, float], ...] = ()
 
 
 @dataclass(frozen=True)

@@ -251,6 +251,28 @@ def test_input_bounds_bound_the_named_policy_inputs(tmp_path: Path) -> None:
         learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
 
 
+def test_navigation_error_is_a_lasting_error_on_the_named_policy_inputs(tmp_path: Path) -> None:
+    text = (resources.files("hil") / "scenarios" / "depth.toml").read_text()
+    path = tmp_path / "nav.toml"
+    body = "\n".join(line for line in text.splitlines() if not line.startswith("navigation_error ="))
+    bounds = next(line for line in text.splitlines() if line.startswith("input_bounds ="))
+    path.write_text(body.replace(bounds, bounds + "\nnavigation_error = { e_z = [0.03, 2.0], e_theta = [0.02, 1.0] }"))
+    sc = load_scenario(path)
+    spec = learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
+    names = spec.state_names
+    got = {names[i]: (var, corr) for i, var, corr in spec.navigation_error}
+    # the variance of each, and its correlation over one 0.2 s tick
+    assert sorted(got) == ["e_theta", "e_z"]
+    assert got["e_z"] == pytest.approx((0.03**2, np.exp(-0.2 / 2.0)))
+    assert got["e_theta"] == pytest.approx((0.02**2, np.exp(-0.2 / 1.0)))
+    learner = PilcoLearner(pilco_config(spec, np.zeros(spec.state_dim), np.eye(spec.state_dim), Recipe(), seed=0))
+    assert learner.spec.correlated_noise == spec.navigation_error
+    path.write_text(body.replace(bounds, bounds + "\nnavigation_error = { z = [0.03, 1.0] }"))
+    sc = load_scenario(path)  # z is in the learned state, but the depth policy does not see it
+    with pytest.raises(LearningSpecError, match="navigation_error"):
+        learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
+
+
 def test_measurement_noise_is_what_smoothing_removed_pooled_by_ticks(explore_log: Path, spec) -> None:  # type: ignore[no-untyped-def]
     smoothed, raw = episode_data(explore_log, spec), episode_data(explore_log, spec, smooth=False)
     i_rpm = spec.state_names.index("prev.propeller_rpm")

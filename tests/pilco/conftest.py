@@ -51,6 +51,23 @@ def check_moments_mc(
     mc_close(dx[:, :, None] * df[:, None, :], s @ c, f"{what} input-output covariance")
 
 
+def assert_return_gradient(policy, params, post, spec, arr, *, directions: int = 1, seed: int = 33) -> None:  # type: ignore[no-untyped-def]
+    """The rollout's return gradient equals central differences along random directions (which
+    together cover every parameter), and the return is finite."""
+    from hil.pilco.optimise import evaluate_policy
+
+    v, g = evaluate_policy(policy, params, post, spec, arr, with_grad=True)
+    assert np.isfinite(v)
+    flat = policy.flatten(params)
+    rng = np.random.default_rng(seed)
+    eps = 1e-6
+    for _ in range(directions):
+        d = rng.standard_normal(flat.size)
+        vp, _ = evaluate_policy(policy, policy.unflatten(flat + eps * d), post, spec, arr)
+        vm, _ = evaluate_policy(policy, policy.unflatten(flat - eps * d), post, spec, arr)
+        assert g @ d == pytest.approx((vp - vm) / (2 * eps), rel=1e-6, abs=1e-8)
+
+
 def random_spd(rng: np.random.Generator, d: int, scale: float) -> np.ndarray:
     """A random SPD matrix with eigenvalues around scale^2."""
     a = rng.standard_normal((d, d)) * scale

@@ -7,13 +7,13 @@ import pytest
 
 from hil.pilco.dataset import Dataset
 from hil.pilco.errors import ConfigError
-from hil.pilco.optimise import evaluate_policy, loop_arrays, predict_trajectory
+from hil.pilco.optimise import loop_arrays, predict_trajectory
 from hil.pilco.policy import RBFPolicy
 from hil.pilco.policy_file import NumpyPolicy, augment
 from hil.pilco.posterior import predict_np
 from hil.pilco.propagate import RolloutSpec
 
-from .conftest import angle_loop_model
+from .conftest import angle_loop_model, assert_return_gradient
 
 U_MAX = np.array([1.5])
 DT, DECAY = 0.2, 0.9
@@ -88,13 +88,7 @@ def test_the_return_has_a_finite_gradient_through_the_integrator() -> None:
     post = angle_loop_model()
     policy, params = _policy(4)
     arr = _arrays(INTEGRATED, np.array([0.4, 0.5, 0.3]), np.diag([0.05, 0.1, 0.02]))
-    v, g = evaluate_policy(policy, params, post, INTEGRATED, arr, with_grad=True)
-    flat = policy.flatten(params)
-    d = np.random.default_rng(33).standard_normal(flat.size)
-    eps = 1e-6
-    vp, _ = evaluate_policy(policy, policy.unflatten(flat + eps * d), post, INTEGRATED, arr)
-    vm, _ = evaluate_policy(policy, policy.unflatten(flat - eps * d), post, INTEGRATED, arr)
-    assert np.isfinite(v) and g @ d == pytest.approx((vp - vm) / (2 * eps), rel=1e-6, abs=1e-8)
+    assert_return_gradient(policy, params, post, INTEGRATED, arr)
 
 
 @pytest.mark.parametrize("kwargs, message", [

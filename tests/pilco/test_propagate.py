@@ -20,7 +20,7 @@ from hil.pilco.policy_file import NumpyPolicy, augment
 from hil.pilco.posterior import pad_posterior, predict_np
 from hil.pilco.propagate import RolloutSpec
 
-from .conftest import angle_loop_model
+from .conftest import angle_loop_model, assert_return_gradient
 
 # a 2-state system whose second state is an angle: z = [x0, x1, sin x1, cos x1], policy and model
 # see [x0, sin x1, cos x1]; one action
@@ -80,16 +80,7 @@ def test_propagation_close_to_monte_carlo() -> None:
 
 def test_return_gradient_matches_finite_differences() -> None:
     post, params = angle_loop_model(), _params()
-    arr = _arrays(np.diag([0.05, 0.1]))
-    v, g = evaluate_policy(POLICY, params, post, SPEC, arr, with_grad=True)
-    flat = POLICY.flatten(params)
-    rng = np.random.default_rng(33)
-    eps = 1e-6
-    for _ in range(3):  # directional derivatives along random directions cover every parameter
-        d = rng.standard_normal(flat.size)
-        vp, _ = evaluate_policy(POLICY, POLICY.unflatten(flat + eps * d), post, SPEC, arr)
-        vm, _ = evaluate_policy(POLICY, POLICY.unflatten(flat - eps * d), post, SPEC, arr)
-        assert g @ d == pytest.approx((vp - vm) / (2 * eps), rel=1e-6, abs=1e-8)
+    assert_return_gradient(POLICY, params, post, SPEC, _arrays(np.diag([0.05, 0.1])), directions=3)
 
 
 def test_padding_does_not_change_the_moments() -> None:
