@@ -88,9 +88,8 @@ def main() -> None:
                                  nav_noise=NavNoise.uniform(max(sc.noise_variance, 1e-4))))
             t = np.array([r[0] for r in probe.rows])
             e = np.array([r[1] for r in probe.rows]) - np.array([r[2] for r in probe.rows])
-            for j, f in enumerate(FIELDS):
-                if f in ("phi", "theta", "psi"):
-                    e[:, j] = [wrap_angle(v) for v in e[:, j]]
+            for j in (FIELDS.index(f) for f in ("phi", "theta", "psi")):
+                e[:, j] = wrap_angle(e[:, j])
             errors.append(e[t - t[0] > SETTLE_S])
     print(f"{args.scenario}: navigation filter minus the plant's truth, PID dives on seeds "
           f"{FIRST_SEED}-{FIRST_SEED + args.seeds - 1}, sensor noise {sc.noise_variance:g}, after {SETTLE_S:g} s")

@@ -226,13 +226,10 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         policy_inputs = tuple(names.index(n) for n in policy_names)
     seen = [names[i] for i in policy_inputs] if policy_inputs is not None else list(names)
     bounds = dict(pol.input_bounds or ())
-    unseen = sorted(set(bounds) - set(seen))
-    if unseen:
-        raise LearningSpecError(f"{scenario.source}: input_bounds {unseen} are not among the policy's inputs {seen}")
+    for key, named in (("input_bounds", set(bounds)), ("navigation_error", {n for n, _, _ in pol.navigation_error})):
+        if named - set(seen):
+            raise LearningSpecError(f"{scenario.source}: {key} {sorted(named - set(seen))} are not among the policy's inputs {seen}")
     policy_bounds = tuple(bounds.get(n, 0.0) for n in seen) if bounds else ()
-    unseen = sorted({n for n, _, _ in pol.navigation_error} - set(seen))
-    if unseen:
-        raise LearningSpecError(f"{scenario.source}: navigation_error {unseen} are not among the policy's inputs {seen}")
     dt = 1.0 / scenario.control_rate_hz
     nav_error = tuple((names.index(n), sd**2, math.exp(-dt / tau)) for n, sd, tau in pol.navigation_error)
     mask = None

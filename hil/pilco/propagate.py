@@ -225,14 +225,19 @@ def step_moments(
     # The policy acts on a measurement: high gains on a noisy input spread the action, and through
     # the model the next state, so they cost what they cost in flight.
     mzn, szn = (mz, sz) if obs_noise is None else augment_moments(m, s + jnp.diag(obs_noise), spec.angle_indices)
-    mp, sp, bound = bounded_moments(mzn[pi], szn[np.ix_(pi, pi)], spec.policy_bounds)
-    mu, su, cu = action_moments(policy, params, mp, sp, u_max)
-    if bound is not None:
-        cu = bound @ cu
+    mu, su, cu = _act(policy, spec, params, u_max, mzn[pi], szn[np.ix_(pi, pi)])
     # cov(z, u) = cov(z, z_measured) S_measured^-1 cov(z_measured, u): the noise is independent of z.
     czu = sz[:, pi] @ cu
     m2, s2, _ = _model_step(spec, post, weights, m, s, mz, sz, mu, su, czu)
     return m2, s2, mu, su
+
+
+def _act(policy: Policy, spec: RolloutSpec, params: Params, u_max: Any, mp: Any, sp: Any) -> tuple[Any, Any, Any]:
+    """The action's moments from the measured policy inputs ~ N(mp, sp), bounded as the spec says:
+    its mean, cov and ``S_p^-1 cov(p, u)`` as seen from the unbounded inputs."""
+    mp, sp, bound = bounded_moments(mp, sp, spec.policy_bounds)
+    mu, su, cu = action_moments(policy, params, mp, sp, u_max)
+    return mu, su, cu if bound is None else bound @ cu
 
 
 def _model_step(spec: RolloutSpec, post: GPPosterior, weights: Any, m: Any, s: Any, mz: Any, sz: Any, mu: Any,
@@ -290,10 +295,7 @@ def correlated_step_moments(
     ni = 2 * d + np.arange(k)
     pi = zmi[np.asarray(spec.policy_inputs)]
     mz, sz = mw[zi], sw[np.ix_(zi, zi)]
-    mp, sp, bound = bounded_moments(mw[pi], sw[np.ix_(pi, pi)], spec.policy_bounds)
-    mu, su, cu = action_moments(policy, params, mp, sp, u_max)
-    if bound is not None:
-        cu = bound @ cu
+    mu, su, cu = _act(policy, spec, params, u_max, mw[pi], sw[np.ix_(pi, pi)])
     czu, cnu = sw[np.ix_(zi, pi)] @ cu, sw[np.ix_(ni, pi)] @ cu
     m2, s2, cd = _model_step(spec, post, weights, m, s, mz, sz, mu, su, czu)
     cn_in = jnp.concatenate([sw[np.ix_(ni, zi[np.asarray(spec.dynamics_inputs)])], cnu], axis=1)
