@@ -101,6 +101,11 @@ class LearningSpec:
         navigation_error: (state, variance, correlation per step) per policy input with the
             scenario's [policy] navigation_error, for :class:`hil.pilco.propagate.RolloutSpec`'s
             ``correlated_noise``: the correlation per step is exp(-dt / correlation time).
+        cost_from: the training horizon's first step whose cost the policy search counts from the
+            dive's start (:class:`hil.pilco.propagate.RolloutSpec`): the step at the task metric's
+            start (``TaskKind.metric_from_s``: depth's after the descent), 0 if the window ends
+            before it. The descent is then priced by where it leaves the vehicle when the score
+            starts, not by its speed.
         angle_indices: state entries that are wrapped angles; transitions across the wrap are unwrapped in
             the dataset. They are fed to PILCO as plain numbers (no sin/cos), which is sound while the
             envelope keeps turns under 180 deg.
@@ -128,6 +133,7 @@ class LearningSpec:
     policy_signs: tuple[tuple[int, ...], ...] | None = None
     policy_bounds: tuple[float, ...] = ()
     navigation_error: tuple[tuple[int, float, float], ...] = ()
+    cost_from: int = 0
 
     @property
     def state_dim(self) -> int:
@@ -207,6 +213,7 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
     if len(pol.cost_weights) != len(pol.state_names) or len(pol.cost_target) != len(pol.state_names):
         raise LearningSpecError(f"{scenario.source}: cost weights and target must match the policy state")
     horizon = int(round(scenario.training.duration_s * scenario.control_rate_hz))
+    cost_from = int(round(scenario.task.metric_from_s * scenario.control_rate_hz))
     policy_names = pol.policy_inputs if extra_state is None else None
     channels = pol.channels if extra_state is None else None  # they name the scenario's inputs
     if extra_state is None:
@@ -268,6 +275,7 @@ def learning_spec(scenario: Scenario, envelope: EnvelopeConfig, extra_state: tup
         policy_signs=signs,
         policy_bounds=policy_bounds,
         navigation_error=nav_error,
+        cost_from=cost_from if cost_from < horizon else 0,
     )
 
 

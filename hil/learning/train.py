@@ -131,7 +131,7 @@ def pilco_config(spec: LearningSpec, init_mean: np.ndarray, init_cov: np.ndarray
         cost_target=cost.target, cost_weights=cost.weights, cost_widths=cost.widths,
         state_limits=tuple((lim.index, lim.low, lim.high) for lim in (limits or [])), limit_weight=limit_weight,
         policy_inputs=spec.policy_inputs, integrators=spec.integrators, policy_bounds=spec.policy_bounds,
-        correlated_noise=spec.navigation_error, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres,
+        correlated_noise=spec.navigation_error, cost_from=spec.cost_from, dt=spec.dt_s, policy_kind=spec.policy_kind, n_centres=n_centres,
         policy_maxiter=recipe.policy_iterations, seed=seed,
         policy_time_budget=time_budget_s, policy_restarts=POLICY_RESTARTS, linear_bias_limit=spec.bias_limit,
         obs_noise=obs_noise, extra_starts=extra_starts, noise_gain_limit=NOISE_GAIN_LIMIT, policy_squash=spec.policy_squash,

@@ -26,8 +26,7 @@ class PilcoConfig:
             with weights ``W / w^2`` for each width w, a number or one per cost dimension (``(1.0,)``:
             the cost with W alone; see :mod:`hil.pilco.cost`).
         angle_indices, policy_inputs, dynamics_inputs, discount, integrators, policy_bounds,
-            correlated_noise: see
-            :class:`RolloutSpec`.
+            correlated_noise, cost_from: see :class:`RolloutSpec`.
         policy_kind: "rbf" or "linear"; n_centres: RBF centres.
         policy_squash: saturation of the policy output, "sin" (``u_max sin u0``) or "sat" (MATLAB
             PILCO's gSat ``u_max (9 sin u0 + sin 3 u0) / 8``: full force over a wider band of u0).
@@ -100,6 +99,7 @@ class PilcoConfig:
     integrators: tuple[tuple[int, int, float, float], ...] = ()
     policy_bounds: tuple[float, ...] = ()
     correlated_noise: tuple[tuple[int, float, float], ...] = ()
+    cost_from: int = 0
     dt: float | None = None
     policy_kind: str = "rbf"
     n_centres: int = 10
@@ -144,6 +144,7 @@ class PilcoConfig:
             tuple(tuple(e) for e in self.integrators),
             tuple(self.policy_bounds),
             tuple(tuple(e) for e in self.correlated_noise),
+            self.cost_from,
         )
 
     def cost(self) -> SaturatingCost:

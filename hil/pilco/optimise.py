@@ -33,7 +33,7 @@ def _flat_return(flat: Any, post: GPPosterior, arr: LoopArrays, *, policy: Polic
     if arr.extra_means is not None:
         def from_start(mean: Any, cov: Any) -> Any:
             one = arr._replace(init_mean=mean, init_cov=cov, extra_means=None, extra_covs=None)
-            return summed_return(trajectory(policy, spec, params, post, one), spec, one)
+            return summed_return(trajectory(policy, spec, params, post, one), spec, one, first=False)
 
         extra = jax.vmap(from_start)(arr.extra_means, arr.extra_covs)
         value = (value + jnp.sum(extra)) / (1 + arr.extra_means.shape[0])

@@ -44,6 +44,11 @@ class RolloutSpec:
             the non-angle states and all sin/cos (the raw angles are left out, as in MATLAB PILCO),
             the dynamics without the integrators.
         discount: gamma of the summed expected cost.
+        cost_from: the first start's expected cost counts from step ``cost_from + 1`` on
+            (x_(cost_from+1) .. x_H), e.g. from where a task's score starts, so that what comes before
+            is priced only by what it leaves there; the limit penalty counts at every step, and a
+            further start (``LoopArrays.extra_means``) every step: it stands for a later moment of
+            the task (:meth:`cost_steps`). 0: every step.
         integrators: (state j, source i, gain, decay) per integrator state: x_j' = decay x_j +
             gain x_i (e.g. gain dt: the integral of a tracking error, for a policy's integral
             action). Known, not learned: the dynamics model neither predicts it nor takes it as an
@@ -69,6 +74,7 @@ class RolloutSpec:
     integrators: tuple[tuple[int, int, float, float], ...] = ()
     policy_bounds: tuple[float, ...] = ()
     correlated_noise: tuple[tuple[int, float, float], ...] = ()
+    cost_from: int = 0
 
     def __post_init__(self) -> None:
         d, k = self.state_dim, len(self.angle_indices)
@@ -95,6 +101,9 @@ class RolloutSpec:
         object.__setattr__(self, "policy_bounds", input_bounds_of(bounds))
         if self.horizon < 1:
             raise ConfigError("horizon must be >= 1")
+        if not 0 <= int(self.cost_from) < self.horizon:
+            raise ConfigError(f"cost_from {self.cost_from} must be in [0, horizon {self.horizon})")
+        object.__setattr__(self, "cost_from", int(self.cost_from))
 
     def _check_integrators(self) -> None:
         d, out = self.state_dim, []
@@ -126,6 +135,14 @@ class RolloutSpec:
         if len({e[0] for e in out}) != len(out):
             raise ConfigError(f"correlated noise {self.correlated_noise}: one entry per state")
         object.__setattr__(self, "correlated_noise", tuple(out))
+
+    def cost_steps(self, first: bool = True) -> np.ndarray:
+        """(H,) the weight of each step's expected cost in a return: gamma^(t-1), and 0 before
+        ``cost_from`` for the ``first`` start."""
+        steps = self.discount ** np.arange(self.horizon, dtype=np.float64)
+        if first:
+            steps[: self.cost_from] = 0.0
+        return steps
 
     @property
     def integrator_states(self) -> tuple[int, ...]:
@@ -354,14 +371,18 @@ def widened(arr: LoopArrays, factor: float) -> LoopArrays:
     return arr._replace(cost_weights=arr.cost_weights / factor**2)
 
 
-def summed_return(traj: dict[str, Any], spec: RolloutSpec, arr: LoopArrays) -> Any:
-    """``sum_{t=1..H} gamma^(t-1) (E[c(x_t)] + w P(x_t outside the limits))`` of a :func:`trajectory`.
+def summed_return(traj: dict[str, Any], spec: RolloutSpec, arr: LoopArrays, *, first: bool = True) -> Any:
+    """``sum_{t=1..H} gamma^(t-1) (E[c(x_t)] + w P(x_t outside the limits))`` of a :func:`trajectory`,
+    from the ``first`` start (its cost from ``spec.cost_from`` on) or a further one.
 
     The penalty term is zero unless ``limit_weight`` is set (``PilcoConfig.state_limits``); the
     probability is the sum of the per-state marginal tail masses (a union bound).
     """
     steps = spec.discount ** jnp.arange(spec.horizon)
-    return jnp.sum(steps * (traj["cost_mean"] + arr.limit_weight * traj["limit_probability"]))
+    penalty = arr.limit_weight * traj["limit_probability"]
+    if first and spec.cost_from:
+        return jnp.sum(jnp.asarray(spec.cost_steps(first)) * traj["cost_mean"] + steps * penalty)
+    return jnp.sum(steps * (traj["cost_mean"] + penalty))
 
 
 def trajectory(policy: Policy, spec: RolloutSpec, params: Params, post: GPPosterior, arr: LoopArrays) -> dict[str, Any]:

@@ -52,12 +52,13 @@ def jitter_scale(arr: LoopArrays) -> float:
     return float(max(np.mean(np.diag(np.asarray(arr.init_cov))), 1e-12))
 
 
-def on_plateau(value: float, spec: RolloutSpec, level: float | None) -> bool:
-    """Whether a return is at least ``level`` times the largest summed cost (every step at 1)."""
+def on_plateau(value: float, spec: RolloutSpec, level: float | None, extra_starts: int = 0) -> bool:
+    """Whether a return is at least ``level`` times the largest summed cost (every counted step at
+    1), the return the mean over the first start and ``extra_starts`` more."""
     if level is None or not np.isfinite(value):
         return False
-    steps = float(np.sum(spec.discount ** np.arange(spec.horizon)))
-    return value >= level * steps
+    steps = (np.sum(spec.cost_steps(True)) + extra_starts * np.sum(spec.cost_steps(False))) / (1 + extra_starts)
+    return value >= level * float(steps)
 
 
 def _cost_part(policy: Policy, flat: np.ndarray, value: float, post: GPPosterior, spec: RolloutSpec,
@@ -148,7 +149,8 @@ def _search(
     pick = int(np.argmin(np.where(finite, values, np.inf)))
 
     def stuck(value: float, flat: np.ndarray) -> bool:
-        return on_plateau(_cost_part(policy, flat, value, post, spec, arr), spec, settings.plateau_cost)
+        extra = 0 if arr.extra_means is None else int(arr.extra_means.shape[0])
+        return on_plateau(_cost_part(policy, flat, value, post, spec, arr), spec, settings.plateau_cost, extra)
 
     plateau = bool(settings.plateau_widths) and settings.plateau_cost is not None and stuck(float(values[pick]), flats[pick])
     # The first search may use all of a time budget: one the plateau holds stops early by itself

@@ -273,6 +273,22 @@ def test_navigation_error_is_a_lasting_error_on_the_named_policy_inputs(tmp_path
         learning_spec(sc, tightened_by(load_envelope(), sc.envelope))
 
 
+def test_the_search_counts_the_cost_from_where_the_task_metric_starts(tmp_path: Path) -> None:
+    """Depth's metric starts after the descent (20 s): its 30 s window at 5 Hz counts from step 100,
+    and the learner's rollout with it; waypoint's metric is the whole dive; a depth window that
+    ends before the metric starts counts every step."""
+    depth = learning_spec(load_scenario("depth"), load_envelope())
+    assert depth.cost_from == 100 == round(depth.scenario.task.metric_from_s / depth.dt_s)
+    learner = PilcoLearner(pilco_config(depth, np.zeros(depth.state_dim), np.eye(depth.state_dim), Recipe(), seed=0))
+    assert learner.spec.cost_from == 100
+    assert learning_spec(load_scenario("waypoint"), load_envelope()).cost_from == 0
+    text = (resources.files("hil") / "scenarios" / "depth.toml").read_text()
+    short = tmp_path / "short.toml"
+    short.write_text(text.replace("duration_s = 30.0", "duration_s = 12.0", 1))
+    spec = learning_spec(load_scenario(short), load_envelope())
+    assert (spec.horizon, spec.cost_from) == (60, 0)
+
+
 def test_measurement_noise_is_what_smoothing_removed_pooled_by_ticks(explore_log: Path, spec) -> None:  # type: ignore[no-untyped-def]
     smoothed, raw = episode_data(explore_log, spec), episode_data(explore_log, spec, smooth=False)
     i_rpm = spec.state_names.index("prev.propeller_rpm")

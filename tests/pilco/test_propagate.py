@@ -210,3 +210,36 @@ def test_the_prediction_is_the_optimisers_own_rollout() -> None:
         value, _ = evaluate_policy(POLICY, params, post, SPEC, arr)
         traj = predict_trajectory(POLICY, params, post, SPEC, arr)
         assert np.sum(traj["cost_mean"]) == value
+
+
+def test_the_first_starts_cost_counts_from_cost_from() -> None:
+    """``cost_from``: the first start's return sums the expected cost from that step on, the limit
+    penalty at every step; a further start counts every step; the gradient holds; the plateau's
+    largest return counts the same steps; a window outside the horizon is refused."""
+    from hil.pilco.search import on_plateau
+
+    post, params = angle_loop_model(), _params()
+    s0 = np.diag([0.05, 0.1])
+    w = np.diag([1.0, 0.0, 0.5, 0.5])
+    late = RolloutSpec(state_dim=2, action_dim=1, horizon=6, angle_indices=(1,), cost_from=4)
+    args = (U_MAX, np.array([0.2, 0.5]), s0, augment(np.array([0.0, np.pi]), (1,)), w)
+    limits = {"state_limits": ((0, -np.inf, 0.25),), "limit_weight": 3.0}
+    traj = predict_trajectory(POLICY, params, post, SPEC, loop_arrays(SPEC, *args, **limits))
+    cost, tail = traj["cost_mean"], traj["limit_probability"]
+    assert tail.sum() > 0.05 and cost[:4].sum() > 0.1, "the test needs a cost and a penalty before step 5"
+    v_all, _ = evaluate_policy(POLICY, params, post, SPEC, loop_arrays(SPEC, *args, **limits))
+    v_late, _ = evaluate_policy(POLICY, params, post, late, loop_arrays(late, *args, **limits))
+    assert v_all == pytest.approx(cost.sum() + 3.0 * tail.sum(), rel=1e-9)
+    assert v_late == pytest.approx(cost[4:].sum() + 3.0 * tail.sum(), rel=1e-9)
+    np.testing.assert_allclose(predict_trajectory(POLICY, params, post, late, loop_arrays(late, *args))["cost_mean"], cost,
+                               rtol=1e-12, err_msg="the window changes what is counted, not the prediction")
+    # a further start at the first one's mean and covariance: its whole return enters the mean
+    both = loop_arrays(late, *args, extra_starts=((np.array([0.2, 0.5]), s0),))
+    v_both, _ = evaluate_policy(POLICY, params, post, late, both)
+    assert v_both == pytest.approx(0.5 * (cost[4:].sum() + cost.sum()), rel=1e-9)
+    assert_return_gradient(POLICY, params, post, late, both)
+    largest = (2 + 6) / 2  # two counted steps from the first start, six from the further one
+    assert on_plateau(0.51 * largest, late, 0.5, extra_starts=1) and not on_plateau(0.49 * largest, late, 0.5, extra_starts=1)
+    for bad in (-1, 6):
+        with pytest.raises(ConfigError, match="cost_from"):
+            RolloutSpec(state_dim=2, action_dim=1, horizon=6, angle_indices=(1,), cost_from=bad)

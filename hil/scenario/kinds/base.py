@@ -32,6 +32,8 @@ class TaskKind(ABC):
         controllers: the baseline controllers it builds (``hil dive --controller``); the first is the
             baseline a campaign compares with.
         metric: the task metric a campaign ranks policies by (lower is better).
+        metric_from_s: the metric scores a dive from this time on, s (0: all of it); the policy
+            search counts a training rollout's cost from there too (``LearningSpec.cost_from``).
         metric_names: every key :meth:`metrics` returns.
         uses_targets: ``[training] targets_m`` is required (the training course is a target list).
     """
@@ -41,6 +43,7 @@ class TaskKind(ABC):
     required_loops: ClassVar[tuple[str, ...]]
     controllers: ClassVar[tuple[str, ...]] = ("pid",)
     metric: ClassVar[str]
+    metric_from_s: ClassVar[float] = 0.0
     metric_names: ClassVar[tuple[str, ...]]
     uses_targets: ClassVar[bool] = True
 

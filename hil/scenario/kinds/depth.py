@@ -23,6 +23,7 @@ class DepthTask(WaypointTask):
     name = "depth"
     required_loops = ("speed", "heading", "pitch", "depth")
     metric = "depth_rmse_m"
+    metric_from_s = SETTLE_S
     metric_names = WaypointTask.metric_names + ("depth_rmse_m",)
 
     def reference_depth_m(self, sc: Scenario) -> float | None:
@@ -40,7 +41,7 @@ class DepthTask(WaypointTask):
         traj = np.asarray(result.trajectory, dtype=float)
         if hold is None or not traj.size:
             return None
-        settled = traj[:, 0] > SETTLE_S
+        settled = traj[:, 0] > self.metric_from_s
         return traj[settled, 3] - hold if settled.any() else None
 
     def metrics(self, sc: Scenario, result: EpisodeResult) -> dict[str, Any]:
