@@ -378,10 +378,11 @@ def summed_return(traj: dict[str, Any], spec: RolloutSpec, arr: LoopArrays, *, f
     The penalty term is zero unless ``limit_weight`` is set (``PilcoConfig.state_limits``); the
     probability is the sum of the per-state marginal tail masses (a union bound).
     """
-    steps = spec.discount ** jnp.arange(spec.horizon)
+    steps = jnp.asarray(spec.cost_steps(first=False))
     penalty = arr.limit_weight * traj["limit_probability"]
     if first and spec.cost_from:
-        return jnp.sum(jnp.asarray(spec.cost_steps(first)) * traj["cost_mean"] + steps * penalty)
+        return jnp.sum(jnp.asarray(spec.cost_steps(first=True)) * traj["cost_mean"] + steps * penalty)
+    # every step counted: the expression of before, to the last bit
     return jnp.sum(steps * (traj["cost_mean"] + penalty))
 
 

@@ -148,8 +148,9 @@ def _search(
         raise NonFiniteError("the expected return of every candidate is not finite")
     pick = int(np.argmin(np.where(finite, values, np.inf)))
 
+    extra = 0 if arr.extra_means is None else int(arr.extra_means.shape[0])
+
     def stuck(value: float, flat: np.ndarray) -> bool:
-        extra = 0 if arr.extra_means is None else int(arr.extra_means.shape[0])
         return on_plateau(_cost_part(policy, flat, value, post, spec, arr), spec, settings.plateau_cost, extra)
 
     plateau = bool(settings.plateau_widths) and settings.plateau_cost is not None and stuck(float(values[pick]), flats[pick])
