@@ -382,7 +382,8 @@ def summed_return(traj: dict[str, Any], spec: RolloutSpec, arr: LoopArrays, *, f
     penalty = arr.limit_weight * traj["limit_probability"]
     if first and spec.cost_from:
         return jnp.sum(jnp.asarray(spec.cost_steps(first=True)) * traj["cost_mean"] + steps * penalty)
-    # every step counted: the expression of before, to the last bit
+    # every step counted: one weighted sum of cost and penalty, which rounds as the campaigns of
+    # every earlier revision did, so a seeded campaign still trains the same policies
     return jnp.sum(steps * (traj["cost_mean"] + penalty))
 
 
